@@ -642,6 +642,50 @@ def rebuild(nf, parts, walls, nl, grid, scratch, istate, timers):
     return Status.OK
 
 
+@njit(cache=True)
+def compact_rows(keep, a):
+    """Move the kept rows (keep[i] true) of the 2-d array a to its front, in order, in place;
+    returns their count. In place, not a fresh array: on a busy machine the page faults of new
+    arrays cost more than the copy."""
+    m = 0
+    for i in range(a.shape[0]):
+        if keep[i]:
+            if m != i:
+                for c in range(a.shape[1]):
+                    a[m, c] = a[i, c]
+            m += 1
+    return m
+
+
+@njit(cache=True)
+def remove_pairs(keep, new_index, rows, start, nbr_j, hist, pdelta, pf):
+    """Drop from the pair list every pair with a removed particle (keep[i] false), in place:
+    the kept pairs keep their order and history, their partners are renumbered by new_index
+    (the kept particle's new row) and their last force is cleared (the caller refreshes it).
+    rows: the list's rows before the removal. Returns (kept rows, kept pairs); start is
+    rewritten for the kept rows and padded with the pair count up to its end."""
+    m = 0
+    r = 0
+    for a in range(rows):
+        s0, s1 = start[a], start[a + 1]      # read before row r <= a is rewritten
+        if not keep[a]:
+            continue
+        start[r] = m
+        for k in range(s0, s1):
+            b = nbr_j[k]
+            if keep[b]:
+                nbr_j[m] = new_index[b]
+                for c in range(3):
+                    hist[m, c] = hist[k, c]
+                    pf[m, c] = 0.0
+                pdelta[m] = pdelta[k]
+                m += 1
+        r += 1
+    for i in range(r, start.shape[0]):
+        start[i] = m
+    return r, m
+
+
 # ---------------------------------------------------------------- forces
 @njit(cache=True, inline="always")
 def _contact(dx, dy, dz, rsum, ra, rb, va, vb, wa, wb, meff, h, kn, kt, gn, gt, mu,

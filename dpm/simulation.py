@@ -345,31 +345,18 @@ class Simulation:
             raise ConfigError(f"ids {missing[:5].tolist()} are not in the simulation")
         keep = ~kill
         new_index = np.cumsum(keep) - 1
-        rows = int(self.istate[K.IState.LIST_ROWS])
-        npairs = int(self.istate[K.IState.N_PAIRS])
-        counts = np.diff(self.nbr_start[:rows + 1])
-        pair_i = np.repeat(np.arange(rows), counts)
-        pair_j = self.nbr_j[:npairs]
-        keep_pair = keep[pair_i] & keep[pair_j]
-        kept_i = new_index[pair_i[keep_pair]]
-        kept_j = new_index[pair_j[keep_pair]]
-        kept_hist = self.hist[:npairs][keep_pair]
-        kept_delta = self.pdelta[:npairs][keep_pair]
         nf = self.n_free
         removed_fixed = bool(kill[nf:].any())
-        for name in _PARTICLE_3 + _PARTICLE_1 + ("ids", "wht", "wfc"):
-            setattr(self, name, np.ascontiguousarray(getattr(self, name)[keep]))
-        self.n_free = int(keep[:nf].sum())
-        n_rows = int(keep[:rows].sum())
-        self.nbr_start[1:n_rows + 1] = np.cumsum(np.bincount(kept_i, minlength=n_rows))
-        self.nbr_start[n_rows + 1:] = self.nbr_start[n_rows]
-        m = len(kept_j)
-        self.nbr_j[:m] = kept_j
-        self.hist[:m] = kept_hist
-        self.pdelta[:m] = kept_delta
-        self.pf[:m] = 0.0
+        rows = int(self.istate[K.IState.LIST_ROWS])
+        n_rows, m = K.remove_pairs(keep, new_index, rows, self.nbr_start, self.nbr_j, self.hist,
+                                   self.pdelta, self.pf)
         self.istate[K.IState.N_PAIRS] = m
         self.istate[K.IState.LIST_ROWS] = n_rows
+        for name in _PARTICLE_3 + _PARTICLE_1 + ("ids", "wht", "wfc"):
+            a = np.ascontiguousarray(getattr(self, name))   # (no copy) so the reshape is a view
+            k = K.compact_rows(keep, a.reshape(a.shape[0], -1))
+            setattr(self, name, a[:k])
+        self.n_free = int(keep[:nf].sum())
         # the kept free rows keep their (cell-sorted) order, so the force blocks stay valid
         # once their bounds are renumbered; only the inner list's slots must be rebuilt
         below = np.concatenate([[0], np.cumsum(keep[:nf])])

@@ -121,6 +121,42 @@ def test_removal_keeps_list_and_history_and_forces_match_a_fresh_rebuild():
     np.testing.assert_allclose(forces, fresh, rtol=0, atol=1e-12 * np.abs(fresh).max())
 
 
+def _remove_pairs_numpy(keep, rows, start, nbr_j, hist, pdelta):
+    """The pair-list compaction of a removal, written with NumPy masks (the reference)."""
+    new_index = np.cumsum(keep) - 1
+    npairs = start[rows]
+    pair_i = np.repeat(np.arange(rows), np.diff(start[:rows + 1]))
+    pair_j = nbr_j[:npairs]
+    keep_pair = keep[pair_i] & keep[pair_j]
+    n_rows = int(keep[:rows].sum())
+    new_start = np.zeros(n_rows + 1, dtype=start.dtype)
+    new_start[1:] = np.cumsum(np.bincount(new_index[pair_i[keep_pair]], minlength=n_rows))
+    return (n_rows, new_start, new_index[pair_j[keep_pair]], hist[:npairs][keep_pair],
+            pdelta[:npairs][keep_pair])
+
+
+def test_remove_pairs_kernel_matches_a_numpy_compaction():
+    sim = _bed_on_base()
+    sim.run(steps=500)
+    rows = int(sim.istate[K.IState.LIST_ROWS])
+    rng = np.random.default_rng(3)
+    keep = rng.random(len(sim.ids)) > 0.2          # free and fixed particles go
+    keep[0] = False                                 # the first row too
+    start, j, hist, delta = (a.copy() for a in (sim.nbr_start, sim.nbr_j, sim.hist, sim.pdelta))
+    pf = sim.pf.copy()
+    ref = _remove_pairs_numpy(keep, rows, start, j, hist, delta)
+    n_rows, m = K.remove_pairs(keep, np.cumsum(keep) - 1, rows, start, j, hist, delta, pf)
+    assert (n_rows, m) == (ref[0], len(ref[2]))
+    assert 0 < m < sim.istate[K.IState.N_PAIRS]
+    np.testing.assert_array_equal(start[:n_rows + 1], ref[1])
+    assert np.all(start[n_rows:] == m)
+    np.testing.assert_array_equal(j[:m], ref[2])
+    np.testing.assert_array_equal(hist[:m], ref[3])
+    np.testing.assert_array_equal(delta[:m], ref[4])
+    assert np.all(pf[:m] == 0.0)
+    assert np.count_nonzero(ref[4]) > 0             # contacts with history were kept
+
+
 def test_insertion_keeps_the_history_of_the_particles_already_there():
     sim = _bed_on_base()
     sim.run(steps=2000)
