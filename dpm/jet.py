@@ -27,6 +27,13 @@ from .config import funnel_geometry as _funnel_geometry_uncached
 
 _GEOMETRY: dict = {}
 
+#: the inner list's skin as a fraction of the Verlet skin (the core's default is 1/6). The
+#: falling column moves ~8 um a step (1 m/s), so a skin of 30 um refreshes the inner list
+#: every other step; at 1/2 (90 um) every sixth. Measured at the thesis run's t = 1.87 s
+#: (230k free particles, 2 threads, 4 alternations of 100 steps): 7.29 s against 7.94 s
+#: (medians). The choice cannot change the trajectory (the force loop visits the same
+#: contacts in the same order); tests/dpm/test_determinism.py checks it bitwise.
+INNER_SKIN = 0.5
 
 def funnel_geometry(cfg: JetConfig) -> dict:
     """dpm.config.funnel_geometry, memoised (a pure function of the frozen config; the events
@@ -447,6 +454,7 @@ class JetScenario:
         sim = dpm.Simulation(species, domain=simulation_box(cfg), periodic=(False, False, False),
                              gravity=cfg.gravity_vector, timestep=cfg.timestep,
                              threads=cfg.run.threads or None)
+        sim.set_inner_skin(INNER_SKIN * sim.skin)
         base_rng = np.random.default_rng([cfg.run.seed, 0])
         n_fixed = 0
         if cfg.base.rough:

@@ -102,11 +102,8 @@ class Simulation:
         if not (isinstance(skin, (int, float)) and math.isfinite(skin) and skin > 0):
             raise ConfigError(f"skin = {skin!r} is not allowed: must be a finite number > 0 m")
         self.skin = float(skin)
-        inner_skin = self.skin / 6.0 if inner_skin is None else inner_skin
-        if not (isinstance(inner_skin, (int, float)) and 0 < inner_skin <= self.skin):
-            raise ConfigError(f"inner_skin = {inner_skin!r} is not allowed: must be in (0, skin = "
-                             f"{self.skin:.6g}] m")
-        self.fstate = np.array([np.inf, float(inner_skin)])
+        self.fstate = np.array([np.inf, np.nan])
+        self.set_inner_skin(self.skin / 6.0 if inner_skin is None else inner_skin)
         if threads is not None and not (
             isinstance(threads, int) and 1 <= threads <= numba.config.NUMBA_NUM_THREADS
         ):
@@ -254,6 +251,16 @@ class Simulation:
         j = self.nbr_j[:int(self.istate[K.IState.N_PAIRS])]
         fx = j >= nf
         j[fx] = nf + inverse[j[fx] - nf]
+
+    def set_inner_skin(self, inner_skin):
+        """Set the inner list's skin, m, in (0, skin]; the next step refreshes the list. It
+        sets how often the list is refreshed, not the trajectory: the force loop visits the
+        same contacts in the same order whatever it is."""
+        if not (isinstance(inner_skin, (int, float)) and 0 < inner_skin <= self.skin):
+            raise ConfigError(f"inner_skin = {inner_skin!r} is not allowed: must be in (0, skin = "
+                              f"{self.skin:.6g}] m")
+        self.fstate[K.FState.INNER_SKIN] = float(inner_skin)
+        self.fstate[K.FState.MOVED] = np.inf
 
     # ------------------------------------------------------------------ building the system
     def add_particles(self, positions, velocities=None, angular_velocities=None, fixed=False,

@@ -51,6 +51,25 @@ def test_chute_benchmark_positions_bitwise_identical_for_1_and_2_threads():
     np.testing.assert_array_equal(runs[0], runs[1])
 
 
+def test_inner_skin_sets_the_cost_not_the_trajectory():
+    """The force loop visits the same contacts in the same order whatever the inner skin; only
+    how often the inner list is refreshed changes (dpm.jet.INNER_SKIN relies on this)."""
+    runs = []
+    for frac in (1 / 6, 1 / 2, 1.0):
+        sim = _bed(None, seed=2)
+        sim.set_inner_skin(frac * sim.skin)
+        sim.run(steps=300)
+        sim.set_inner_skin(0.25 * frac * sim.skin)        # mid-run, as a resumed jet does
+        sim.run(steps=300)
+        assert sim.rebuilds > 2 and len(sim.contacts()["i"]) > 50
+        runs.append(_state(sim))
+    for other in runs[1:]:
+        for x, y in zip(runs[0], other):
+            np.testing.assert_array_equal(x, y)
+    with pytest.raises(dpm.ConfigError, match="inner_skin = 0.0 is not allowed"):
+        sim.set_inner_skin(0.0)
+
+
 def test_restart_from_state_dict_is_bitwise_identical():
     ref = _bed(None, seed=4)
     ref.run(steps=300)
