@@ -21,6 +21,11 @@ counts) and, with --vs-lammps, the LAMMPS line (same steps, T MPI ranks for T th
 ``ratio ours/LAMMPS = R``; --repeat alternates the codes and keeps each one's fastest run.
 --physics compares the kinetic energies and the mean down-slope velocity after --steps steps with
 two LAMMPS neighbour settings (their spread is the yardstick).
+
+The granjet line names the OpenMP wait policy it ran under (``omp_wait=``): PASSIVE unless
+OMP_WAIT_POLICY is exported. ``OMP_WAIT_POLICY=ACTIVE python benchmarks/dense_chute.py ...``
+keeps the idle thread spinning between the kernels, as an MPI rank polls; docs/performance.md
+gives both and when each is the better choice.
 """
 
 from __future__ import annotations
@@ -200,7 +205,8 @@ def main(argv=None):
     print("phases: " + " ".join(f"{k}={v:.3f}s" for k, v in sim.timings.items())
           + f" rebuilds={sim.rebuilds} contacts_per_free_particle={contacts_per_particle(sim):.2f}")
     print(f"granjet_dense steps={args.steps} particles={sim.n_particles} free={sim.n_free} "
-          f"threads={args.threads} loop_s={loop:.3f} particle_steps_per_s={ours:.4e}")
+          f"threads={args.threads} omp_wait={os.environ.get('OMP_WAIT_POLICY', '-')} "
+          f"loop_s={loop:.3f} particle_steps_per_s={ours:.4e}")
     if args.vs_lammps:
         print(f"lammps_dense steps={theirs.steps} particles={theirs.atoms} procs={theirs.procs} "
               f"loop_s={theirs.seconds:.3f} particle_steps_per_s={theirs.particle_steps_per_s:.4e}")
