@@ -35,6 +35,7 @@ _GEOMETRY: dict = {}
 #: contacts in the same order); tests/dpm/test_determinism.py checks it bitwise.
 INNER_SKIN = 0.5
 
+
 def funnel_geometry(cfg: JetConfig) -> dict:
     """dpm.config.funnel_geometry, memoised (a pure function of the frozen config; the events
     ask for it several times each)."""
