@@ -431,6 +431,8 @@ class JetScenario:
                  arrived: np.ndarray | None = None, probe_acc=None):
         self.cfg = cfg
         self.sim = sim
+        # built or resumed, the jet's inner skin (not part of the trajectory: INNER_SKIN)
+        sim.set_inner_skin(INNER_SKIN * sim.skin)
         self.rng = rng
         self.counters = (dict(inserted=0, removed=0, outlet=0, events=0) if counters is None
                          else dict(counters))
@@ -455,7 +457,6 @@ class JetScenario:
         sim = dpm.Simulation(species, domain=simulation_box(cfg), periodic=(False, False, False),
                              gravity=cfg.gravity_vector, timestep=cfg.timestep,
                              threads=cfg.run.threads or None)
-        sim.set_inner_skin(INNER_SKIN * sim.skin)
         base_rng = np.random.default_rng([cfg.run.seed, 0])
         n_fixed = 0
         if cfg.base.rough:

@@ -28,7 +28,7 @@ import numpy as np
 
 from . import config as C
 from . import io as dio
-from .jet import INNER_SKIN, JetScenario, jet_inputs
+from .jet import JetScenario, jet_inputs
 
 CHECKPOINT = "checkpoint.npz"
 CONFIG = "config.toml"
@@ -118,10 +118,8 @@ class JetRun:
         jet_d = {k[4:]: v for k, v in arrays.items() if k.startswith("jet.")}
         state = json.loads(str(arrays["run_state"]))
         sim = dpm.Simulation.from_state_dict(sim_d)
-        # thread count and inner skin are not part of the physics (the trajectory does not
-        # depend on them), so a resumed run takes this version's
+        # thread count is not part of the physics (the core's result does not depend on it)
         sim.threads = cfg.run.threads or None
-        sim.set_inner_skin(INNER_SKIN * sim.skin)
         scen = JetScenario.from_state_dict(cfg, sim, jet_d)
         run = cls(cfg, out, scen, state)
         # temporaries of a write the killed process did not finish (see granjet.atomic)
