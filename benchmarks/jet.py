@@ -3,6 +3,7 @@
 plate: throughput and where the time goes.
 
     python benchmarks/jet.py [--threads T] [--start 0.15] [--events 40] [--repeat N]
+    python benchmarks/jet.py --from-run RUN_DIR [--threads T] [--events 4]
 
 The state at t = --start s (the falling jet has reached the plate at ~0.1 s) is made once by
 running the preset with its writers off and cached in ``~/.cache/granjet-bench/``
@@ -16,6 +17,10 @@ does. Prints
 and the per-phase profile in the style of benchmarks/amdahl.py: forces, neighbour lists (the
 serial part of a rebuild beside it), integration, insertion/removal events, writers,
 checkpoints, and the rest (Python between kernels). --repeat keeps the fastest window.
+
+--from-run takes the state from a run directory's last checkpoint instead (a long run's own
+state, e.g. the thesis run at t = 2 s, 2.7e5 free particles): the window runs on a copy
+(without its snapshots), so the run itself is never touched.
 """
 
 from __future__ import annotations
@@ -59,7 +64,10 @@ def warm_state(start: float) -> Path:
 def window(src: Path, events: int, threads: int) -> dict:
     with tempfile.TemporaryDirectory(prefix="granjet-jet-bench-") as work:
         run_dir = Path(work, "run")
-        shutil.copytree(src, run_dir)
+        # a run's snapshots and ParaView files are not needed to resume it
+        shutil.copytree(src, run_dir, ignore=shutil.ignore_patterns("snapshots", "vtk"))
+        for d in ("snapshots", "vtk"):
+            (run_dir / d).mkdir(exist_ok=True)
         r = JetRun.resume(run_dir,
                           duration=C.load_config(run_dir / "config.toml").run.duration + 1.0)
         r.sim.threads = threads
@@ -85,13 +93,21 @@ def main(argv=None):
     ap.add_argument("--start", type=float, default=0.15, help="window start, s (default 0.15)")
     ap.add_argument("--events", type=int, default=40, help="boundary events (25 steps each)")
     ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--from-run", type=Path, default=None, metavar="RUN_DIR",
+                    help="take the state from this run directory's last checkpoint")
     args = ap.parse_args(argv)
     for name in ("threads", "events", "repeat"):
         if getattr(args, name) < 1:
             ap.error(f"--{name} = {getattr(args, name)} is not allowed: must be >= 1")
     if not 0.0 < args.start <= 3.0:
         ap.error(f"--start = {args.start} is not allowed: must be in (0, 3] s")
-    src = warm_state(args.start)
+    if args.from_run is not None:
+        if not (args.from_run / "checkpoint.npz").is_file():
+            ap.error(f"--from-run = {str(args.from_run)!r} is not allowed: it holds no "
+                     "checkpoint.npz")
+        src = args.from_run
+    else:
+        src = warm_state(args.start)
     res = min((window(src, args.events, args.threads) for _ in range(args.repeat)),
               key=lambda r: r["wall"])
     wall, steps, t = res["wall"], res["steps"], res["timings"]

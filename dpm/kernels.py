@@ -144,8 +144,10 @@ class CellGrid(NamedTuple):
 
     box_lo, box_len: (3,) [m]; cell_size: (3,) [m]; ncell, stride: (3,) int64 cells per axis
     and cell-id strides; slow: the axis cut into force blocks; periodic: (3,) bool; skin:
-    outer Verlet skin [m]; fixed_start: (cells + 1,) int64 row starts of the cell-sorted fixed
-    block, relative to its first row.
+    outer Verlet skin [m]. The fixed block is cell-sorted: fixed_col (columns + 1,) int64 holds
+    the row starts of its cell columns (a column: the cells along the fast axis, the one with
+    stride 1; column id = cell id // ncell[fast]), relative to its first row, and fixed_fc
+    (fixed rows,) int64 each row's cell along the fast axis (ascending within a column).
     """
     box_lo: np.ndarray
     box_len: np.ndarray
@@ -155,21 +157,24 @@ class CellGrid(NamedTuple):
     slow: int
     periodic: np.ndarray
     skin: float
-    fixed_start: np.ndarray
+    fixed_col: np.ndarray
+    fixed_fc: np.ndarray
 
 
 class Scratch(NamedTuple):
     """Work arrays of a rebuild (contents undefined between calls; sized by the caller).
 
-    cxyz: (cap, 3) int64; cell, order: (cap,) int64; cell_range: (cells, 2) int64; counts:
-    (cap + 1,) int64; rows_j: (cap * row_cap,) int64; new_j: (pair cap,) int64; new_hist:
-    (pair cap, 3); new_delta: (pair cap,); buf3: (cap, 3); buf1: (cap,); bufi: (cap,) int64;
-    bufw: (cap, W, 3).
+    cxyz: (cap, 3) int64; cell, order: (cap,) int64; col_start: (columns + 1,) int64 row starts
+    of the free rows' cell columns; fcs: (cap,) int64 the sorted rows' cells along the fast
+    axis; counts: (cap + 1,) int64; rows_j: (cap * row_cap,) int64; new_j: (pair cap,) int64;
+    new_hist: (pair cap, 3); new_delta: (pair cap,); buf3: (cap, 3); buf1: (cap,); bufi: (cap,)
+    int64; bufw: (cap, W, 3).
     """
     cxyz: np.ndarray
     cell: np.ndarray
     order: np.ndarray
-    cell_range: np.ndarray
+    col_start: np.ndarray
+    fcs: np.ndarray
     counts: np.ndarray
     rows_j: np.ndarray
     new_j: np.ndarray
@@ -281,14 +286,16 @@ def _pick(k, c0, c1, c2):
 # ---------------------------------------------------------------- neighbour list
 @njit(cache=True, parallel=True)
 def _assign_cells(nf, pos, box_lo, cell_size, ncell, stride, slow, periodic, cxyz, cell, order,
-                  cell_range, block_start, timers):
+                  col_start, fcs, block_start, timers):
     """Sort the free particles (rows < nf) by linear cell id (slowest axis has the largest
     stride) and cut them into force blocks.
 
-    A stable two-digit radix sort (the column along the slow axis, then the rest): O(nf)
-    plus the two digit ranges, never a pass over the whole grid, so the grid can be as fine
-    as the interaction range. cell_range[c] = (first row, count) of each occupied cell; all
-    counts must be zero on entry and are zeroed again by _release_cells.
+    A stable two-digit radix sort (the slab along the slow axis, then the rest): O(nf) plus
+    the two digit ranges, never a pass over the whole grid, so the grid can be as fine as the
+    interaction range. col_start: the sorted rows' starts per cell column (the cells along
+    the fast axis, stride 1), fcs: each sorted row's cell along the fast axis. The per-column
+    table is ncell[fast] times smaller than a per-cell one (thesis jet: 0.5 MB for 67,000
+    columns instead of 94 MB for 5.9 million cells) and needs no clearing pass over the cells.
 
     Blocks: m = len(block_start) - 1 ranges of whole columns holding about nf / m particles
     each (the flow can fill a small part of the plate), every block at least one column
@@ -325,11 +332,19 @@ def _assign_cells(nf, pos, box_lo, cell_size, ncell, stride, slow, periodic, cxy
         d = cell[i] // ss
         order[cnt2[d]] = i
         cnt2[d] += 1
+    nfast = 1
+    for ax in range(3):
+        if stride[ax] == 1:
+            nfast = ncell[ax]
+    ncolumns = col_start.shape[0] - 1
+    for c in range(ncolumns + 1):
+        col_start[c] = 0
     for q in range(n):
         c = cell[order[q]]
-        if cell_range[c, 1] == 0:
-            cell_range[c, 0] = q
-        cell_range[c, 1] += 1
+        fcs[q] = c % nfast
+        col_start[c // nfast + 1] += 1
+    for c in range(ncolumns):
+        col_start[c + 1] += col_start[c]
     # count-balanced blocks of whole columns: targets, then at least one column each
     m = block_start.shape[0] - 1
     bcol = np.empty(m + 1, dtype=np.int64)
@@ -348,13 +363,6 @@ def _assign_cells(nf, pos, box_lo, cell_size, ncell, stride, slow, periodic, cxy
         block_start[k] = q
     block_start[m] = n
     timers[Timer.SERIAL] += _ticks() - t0
-
-
-@njit(cache=True)
-def _release_cells(nf, cell, order, cell_range):
-    """Zero the counts _assign_cells set (only the occupied cells: O(nf))."""
-    for q in range(nf):
-        cell_range[cell[order[q]], 1] = 0
 
 
 @njit(cache=True)
@@ -381,6 +389,34 @@ def sort_block(pos, box_lo, cell_size, ncell, stride, periodic, order, cell_star
         cursor[cell[i]] += 1
 
 
+@njit(cache=True)
+def fast_cells(pos, box_lo, cell_size, ncell, stride, periodic, out):
+    """out[i]: the cell of pos[i] along the fast axis (the one with stride 1)."""
+    fast = 0
+    for ax in range(3):
+        if stride[ax] == 1:
+            fast = ax
+    for i in range(pos.shape[0]):
+        out[i] = _cell_coord(pos[i, fast], box_lo[fast], cell_size[fast], ncell[fast],
+                             periodic[fast])
+
+
+@njit(cache=True, inline="always")
+def _first_at_least(fc, s, e, v):
+    """The first row q in [s, e) with fc[q] >= v (fc ascending over [s, e)), else e."""
+    if e - s <= 8:                  # most columns hold a few particles: a linear scan
+        while s < e and fc[s] < v:
+            s += 1
+        return s
+    while s < e:
+        m = (s + e) // 2
+        if fc[m] < v:
+            s = m + 1
+        else:
+            e = m
+    return s
+
+
 @njit(cache=True, inline="always")
 def _scan_range(b0, b1, k, base, rowcap, rows_j, xa, ya, za, ra_skin, pos, rad,
                 lx, ly, lz, px, py, pz):
@@ -398,18 +434,19 @@ def _scan_range(b0, b1, k, base, rowcap, rows_j, xa, ya, za, ra_skin, pos, rad,
 
 
 @njit(cache=True, parallel=True)
-def _scan_pairs(nf, pos, rad, order, cxyz, cell, cell_range, fixed_start, box_len, ncell, stride,
-                periodic, skin, rowcap, rows_j, counts):
+def _scan_pairs(nf, pos, rad, order, cxyz, col_start, fcs, fixed_col, fixed_fc, box_len, ncell,
+                stride, periodic, skin, rowcap, rows_j, counts):
     """Neighbours of every free particle a within r_a + r_b + skin: the free b > a, then every
     fixed b (rows >= nf; fixed particles have no rows of their own, so no fixed-fixed pair is
-    ever looked at). The free arrays are already in the new (cell-sorted) order, so a cell's
-    particles are contiguous; cxyz and cell are still indexed by the old numbering (new a is
-    old order[a]). Free b: cells with a smaller id hold only smaller indices, so every range
-    starts after a; empty cells are skipped (cell_range counts). Fixed b: the static fixed
-    block, cell-sorted with its own cell starts fixed_start (relative to nf), scanned over the
-    whole stencil. When the fastest cell axis is open, its three neighbour cells are one
-    contiguous index range and each of the 9 neighbour columns is scanned in one go. Writes at
-    most rowcap per row; counts holds the true count."""
+    ever looked at). The free arrays are already in the new (cell-sorted) order, so a cell
+    column's particles are contiguous and ascending in their fast-axis cell (col_start, fcs);
+    cxyz is still indexed by the old numbering (new a is old order[a]). For each of the 9
+    neighbour columns the rows of the (up to 3) neighbour cells along the fast axis are found
+    in the column: one range when that axis is open, one per cell when it is periodic. Free
+    b: columns and cells with a smaller id hold only smaller indices, so every range starts
+    after a. Fixed b: the static fixed block, cell-sorted with its own column starts and
+    fast-axis cells (fixed_col, fixed_fc, relative to nf). Writes at most rowcap per row;
+    counts holds the true count."""
     n = nf
     fast = 0
     for ax in range(3):
@@ -417,6 +454,9 @@ def _scan_pairs(nf, pos, rad, order, cxyz, cell, cell_range, fixed_start, box_le
             fast = ax
     ax1 = (fast + 1) % 3
     ax2 = (fast + 2) % 3
+    nfast = ncell[fast]
+    cs1 = stride[ax1] // nfast          # column-id strides
+    cs2 = stride[ax2] // nfast
     merged = not periodic[fast]
     lx, ly, lz = box_len[0], box_len[1], box_len[2]
     px, py, pz = periodic[0], periodic[1], periodic[2]
@@ -428,37 +468,38 @@ def _scan_pairs(nf, pos, rad, order, cxyz, cell, cell_range, fixed_start, box_le
         ra_skin = rad[a] + skin
         m1, u0, u1, u2 = _neighbour_cells(cxyz[oa, ax1], ncell[ax1], periodic[ax1])
         m2, w0, w1, w2 = _neighbour_cells(cxyz[oa, ax2], ncell[ax2], periodic[ax2])
+        cf = cxyz[oa, fast]
         if merged:
-            mf = 1
-            f0 = max(cxyz[oa, fast] - 1, 0)
-            f1 = f0
-            f2 = f0
-            span = min(cxyz[oa, fast] + 1, ncell[fast] - 1) - f0 + 1
+            mq = 1
+            q0 = max(cf - 1, 0)
+            q1 = q0
+            q2 = q0
+            qhi = min(cf + 1, nfast - 1)
         else:
-            mf, f0, f1, f2 = _neighbour_cells(cxyz[oa, fast], ncell[fast], periodic[fast])
-            span = 1
-        mq, q0, q1, q2 = _neighbour_cells(cxyz[oa, fast], ncell[fast], periodic[fast])
+            mq, q0, q1, q2 = _neighbour_cells(cf, nfast, True)
+            qhi = -1
         for i1 in range(m1):
-            c1 = _pick(i1, u0, u1, u2) * stride[ax1]
+            c1 = _pick(i1, u0, u1, u2) * cs1
             for i2 in range(m2):
-                col = c1 + _pick(i2, w0, w1, w2) * stride[ax2]
-                for i3 in range(mq):
-                    cc = col + _pick(i3, q0, q1, q2)
-                    cnt = cell_range[cc, 1]
-                    if cnt == 0:
-                        continue
-                    s0 = cell_range[cc, 0]
-                    k = _scan_range(max(s0, a + 1), s0 + cnt, k, base, rowcap, rows_j, xa, ya,
-                                    za, ra_skin, pos, rad, lx, ly, lz, px, py, pz)
-        for i1 in range(m1):
-            c1 = _pick(i1, u0, u1, u2) * stride[ax1]
-            for i2 in range(m2):
-                col = c1 + _pick(i2, w0, w1, w2) * stride[ax2]
-                for i3 in range(mf):
-                    cc = col + _pick(i3, f0, f1, f2)
-                    k = _scan_range(nf + fixed_start[cc], nf + fixed_start[cc + span], k, base,
-                                    rowcap, rows_j, xa, ya, za, ra_skin, pos, rad, lx, ly, lz, px,
-                                    py, pz)
+                col = c1 + _pick(i2, w0, w1, w2) * cs2
+                s0, e0 = col_start[col], col_start[col + 1]
+                if e0 > a + 1:
+                    for i3 in range(mq):
+                        lo = _pick(i3, q0, q1, q2)
+                        hi = qhi if merged else lo
+                        b0 = _first_at_least(fcs, max(s0, a + 1), e0, lo)
+                        b1 = _first_at_least(fcs, b0, e0, hi + 1)
+                        k = _scan_range(b0, b1, k, base, rowcap, rows_j, xa, ya, za, ra_skin,
+                                        pos, rad, lx, ly, lz, px, py, pz)
+                s0, e0 = fixed_col[col], fixed_col[col + 1]
+                if e0 > s0:
+                    for i3 in range(mq):
+                        lo = _pick(i3, q0, q1, q2)
+                        hi = qhi if merged else lo
+                        b0 = _first_at_least(fixed_fc, s0, e0, lo)
+                        b1 = _first_at_least(fixed_fc, b0, e0, hi + 1)
+                        k = _scan_range(nf + b0, nf + b1, k, base, rowcap, rows_j, xa, ya, za,
+                                        ra_skin, pos, rad, lx, ly, lz, px, py, pz)
         counts[a] = k
 
 
@@ -561,7 +602,7 @@ def _permute_particles(order, pos, vel, omg, ang, rad, mass, invm, invI, ids, wh
 def rebuild(nf, parts, walls, nl, grid, scratch, istate, timers):
     """Re-sort the free particles (rows < nf) by cell and rebuild the Verlet list of their
     rows, carrying contact history. The fixed block (rows >= nf) is static and already
-    cell-sorted (grid.fixed_start): nothing of it is moved, sorted or scanned from its side.
+    cell-sorted (grid.fixed_col): nothing of it is moved, sorted or scanned from its side.
 
     Returns Status.OK, or Status.OVERFLOW / Status.ROW_OVERFLOW (istate[IState.NEEDED_CAP] /
     istate[IState.ROW_CAP] say what is needed) with the particles back in their old order and
@@ -574,8 +615,9 @@ def rebuild(nf, parts, walls, nl, grid, scratch, istate, timers):
     block_start = nl.block_start
     box_lo, box_len, cell_size, ncell = grid.box_lo, grid.box_len, grid.cell_size, grid.ncell
     stride, slow, periodic, skin = grid.stride, grid.slow, grid.periodic, grid.skin
-    fixed_start = grid.fixed_start
-    cxyz, cell, order, cell_range = scratch.cxyz, scratch.cell, scratch.order, scratch.cell_range
+    fixed_col, fixed_fc = grid.fixed_col, grid.fixed_fc
+    cxyz, cell, order = scratch.cxyz, scratch.cell, scratch.order
+    col_start, fcs = scratch.col_start, scratch.fcs
     counts, rows_j, new_j = scratch.counts, scratch.rows_j, scratch.new_j
     new_hist, new_delta = scratch.new_hist, scratch.new_delta
     buf3, buf1, bufi, bufw = scratch.buf3, scratch.buf1, scratch.bufi, scratch.bufw
@@ -583,12 +625,11 @@ def rebuild(nf, parts, walls, nl, grid, scratch, istate, timers):
     rowcap = istate[IState.ROW_CAP]
     new_blocks = np.empty(block_start.shape[0], dtype=np.int64)
     _assign_cells(nf, pos, box_lo, cell_size, ncell, stride, slow, periodic, cxyz, cell, order,
-                  cell_range, new_blocks, timers)
+                  col_start, fcs, new_blocks, timers)
     _permute_particles(order[:nf], pos, vel, omg, ang, rad, mass, invm, invI, ids, wht, wfc, buf3,
                        buf1, bufi, bufw)
-    _scan_pairs(nf, pos, rad, order, cxyz, cell, cell_range, fixed_start, box_len, ncell, stride,
-                periodic, skin, rowcap, rows_j, counts)
-    _release_cells(nf, cell, order, cell_range)
+    _scan_pairs(nf, pos, rad, order, cxyz, col_start, fcs, fixed_col, fixed_fc, box_len, ncell,
+                stride, periodic, skin, rowcap, rows_j, counts)
     t0 = _ticks()
     total = 0
     longest = 0

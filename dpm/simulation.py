@@ -170,6 +170,7 @@ class Simulation:
         self._cxyz = np.zeros((cap, 3), dtype=np.int64)
         self._cell = np.zeros(cap, dtype=np.int64)
         self._order = np.zeros(cap, dtype=np.int64)
+        self._fcs = np.zeros(cap, dtype=np.int64)
         self._counts = np.zeros(cap + 1, dtype=np.int64)
         self._buf3 = np.zeros((cap, 3))
         self._buf1 = np.zeros(cap)
@@ -225,11 +226,19 @@ class Simulation:
         self.istate[K.IState.N_BLOCKS] = n_blocks
         self.cell_size = lengths / ncell
         self.box_len = lengths.copy()
-        self._cell_range = np.zeros((int(np.prod(ncell)), 2), dtype=np.int64)
-        # _sort_fixed fills it
+        ncolumns = int(np.prod(ncell)) // int(ncell[self._fast_axis()])
+        self._col_start = np.zeros(ncolumns + 1, dtype=np.int64)
+        # _sort_fixed fills them
         self._fixed_start = np.zeros(int(np.prod(ncell)) + 1, dtype=np.int64)
+        self._fixed_col = np.zeros(ncolumns + 1, dtype=np.int64)
+        self._fixed_fc = np.zeros(0, dtype=np.int64)
         self._reach = reach
         return True
+
+    def _fast_axis(self):
+        """The cell axis with stride 1 (the last such, as the kernels count it: an axis of one
+        cell can share the stride)."""
+        return max(ax for ax in range(3) if self._stride[ax] == 1)
 
     def _sort_fixed(self):
         """Cell-sort the fixed block (rows >= n_free) for the current grid and set its cell
@@ -237,15 +246,23 @@ class Simulation:
         nf, n = self.n_free, len(self.ids)
         m = n - nf
         order = np.zeros(m, dtype=np.int64)
-        start = np.zeros(len(self._cell_range) + 1, dtype=np.int64)
+        start = np.zeros(int(np.prod(self.ncell)) + 1, dtype=np.int64)
         K.sort_block(self.pos[nf:], self.box[:, 0].copy(), self.cell_size, self.ncell,
                      self._stride, self.periodic, order, start)
         self._fixed_start = start
-        if m == 0 or np.array_equal(order, np.arange(m)):
+        moved = not (m == 0 or np.array_equal(order, np.arange(m)))
+        if moved:
+            for name in _PARTICLE_3 + _PARTICLE_1 + ("ids", "wht", "wfc"):
+                arr = getattr(self, name)
+                arr[nf:] = arr[nf:][order]
+        # what the pair scan reads: the column starts (every ncell[fast]-th cell start) and
+        # each fixed row's cell along the fast axis
+        self._fixed_col = start[::int(self.ncell[self._fast_axis()])].copy()
+        self._fixed_fc = np.zeros(m, dtype=np.int64)
+        K.fast_cells(self.pos[nf:], self.box[:, 0].copy(), self.cell_size, self.ncell,
+                     self._stride, self.periodic, self._fixed_fc)
+        if not moved:
             return
-        for name in _PARTICLE_3 + _PARTICLE_1 + ("ids", "wht", "wfc"):
-            arr = getattr(self, name)
-            arr[nf:] = arr[nf:][order]
         inverse = np.empty(m, dtype=np.int64)
         inverse[order] = np.arange(m)
         j = self.nbr_j[:int(self.istate[K.IState.N_PAIRS])]
@@ -388,12 +405,13 @@ class Simulation:
         grid = K.CellGrid(box_lo=self.box[:, 0].copy(), box_len=self.box_len,
                           cell_size=self.cell_size, ncell=self.ncell, stride=self._stride,
                           slow=self._slow, periodic=self.periodic, skin=self.skin,
-                          fixed_start=self._fixed_start)
+                          fixed_col=self._fixed_col, fixed_fc=self._fixed_fc)
         return parts, walls, nl, grid
 
     def _scratch(self):
         return K.Scratch(cxyz=self._cxyz, cell=self._cell, order=self._order,
-                         cell_range=self._cell_range, counts=self._counts, rows_j=self._rows_j,
+                         col_start=self._col_start, fcs=self._fcs, counts=self._counts,
+                         rows_j=self._rows_j,
                          new_j=self._new_j, new_hist=self._new_hist, new_delta=self._new_delta,
                          buf3=self._buf3, buf1=self._buf1, bufi=self._bufi, bufw=self._bufw)
 
