@@ -486,23 +486,25 @@ class JetScenario:
         ids, pos, vel = self.sim.free_state()
         return ids.copy(), pos.copy(), vel.copy()
 
-    def _ids_in_funnel(self, ids, pos):
-        s, radial = funnel_local(self.cfg, pos)
+    def _ids_in_funnel(self, ids, local):
+        s, radial = local
         geo = funnel_geometry(self.cfg)
         inside = (s > 0.0) & (radial < geo["ring_radii"][0] + self.cfg.species.diameter)
         return ids[inside]
 
-    def _near_fill(self, pos):
-        """Mask of centres close enough to the fill region to overlap an insertion candidate."""
+    def _near_fill(self, pos, local=None):
+        """Mask of centres close enough to the fill region to overlap an insertion candidate
+        (local: funnel_local(cfg, pos), if the caller has it)."""
         cfg, d = self.cfg, self.cfg.species.diameter
-        s, radial = funnel_local(cfg, pos)
+        s, radial = funnel_local(cfg, pos) if local is None else local
         s_lo, s_hi = fill_region(cfg)
         return ((s > s_lo - 2 * d) & (s < s_hi + 2 * d)
                 & (radial < funnel_geometry(cfg)["ring_radii"][0] + 2 * d))
 
-    def top_up(self, free_pos: np.ndarray | None = None) -> np.ndarray:
+    def top_up(self, free_pos: np.ndarray | None = None, local=None) -> np.ndarray:
         """Insert particles at random non-overlapping positions in the fill region; returns
-        their ids. `free_pos`: current free-particle centres, if the caller has them."""
+        their ids. `free_pos`: current free-particle centres, if the caller has them, and
+        `local` their funnel_local coordinates."""
         cfg = self.cfg
         d = cfg.species.diameter
         mode = cfg.funnel.insertion
@@ -515,8 +517,9 @@ class JetScenario:
             fp = pos_all[fixed]
             self._fixed_near = fp[self._near_fill(fp)]
         if free_pos is None:
-            free_pos = self._free_state()[1]
-        existing = np.concatenate([self._fixed_near, free_pos[self._near_fill(free_pos)]])
+            free_pos, local = self._free_state()[1], None
+        existing = np.concatenate([self._fixed_near,
+                                   free_pos[self._near_fill(free_pos, local)]])
         if mode == "sweep":
             new_pos = cand[accept_non_overlapping(cand, existing, d)]
         elif mode == "until_failed":
@@ -577,11 +580,12 @@ class JetScenario:
                 self.sim.remove_particles(ids[out])
                 ids, pos = ids[~out], pos[~out]
             self.counters["removed"] += int(out.sum())
-            now_in = self._ids_in_funnel(ids, pos)
+            local = funnel_local(cfg, pos)              # for both uses below
+            now_in = self._ids_in_funnel(ids, local)
             passed = np.setdiff1d(self.in_funnel_ids, now_in, assume_unique=True)
             passed = np.intersect1d(passed, ids, assume_unique=True)  # not the removed ones
             self.counters["outlet"] += len(passed)
-            new_ids = self.top_up(pos)
+            new_ids = self.top_up(pos, local)
             # inserted particles are in the fill region, above the outlet plane by construction
             self.in_funnel_ids = np.union1d(now_in, new_ids)
             self.counters["events"] += 1

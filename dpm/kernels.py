@@ -684,12 +684,14 @@ def rebuild(nf, parts, walls, nl, grid, scratch, istate, timers):
 
 
 @njit(cache=True)
-def compact_rows(keep, a):
+def compact_rows(keep, a, first):
     """Move the kept rows (keep[i] true) of the 2-d array a to its front, in order, in place;
-    returns their count. In place, not a fresh array: on a busy machine the page faults of new
-    arrays cost more than the copy."""
-    m = 0
-    for i in range(a.shape[0]):
+    returns their count. first: the first row not kept (the rows before it stay where they
+    are: the jet removes at the plate's end, the last free rows, so only those after them
+    and the fixed block move). In place, not a fresh array: on a busy machine the page faults
+    of new arrays cost more than the copy."""
+    m = first
+    for i in range(first, a.shape[0]):
         if keep[i]:
             if m != i:
                 for c in range(a.shape[1]):

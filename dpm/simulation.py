@@ -24,6 +24,8 @@ from .species import Species, SpringDashpot, contact_parameters
 
 _PARTICLE_3 = ("pos", "vel", "omg", "ang", "frc", "trq", "disp")
 _PARTICLE_1 = ("rad", "mass", "invm", "invI")
+#: the per-particle row arrays
+_ROWS = _PARTICLE_3 + _PARTICLE_1 + ("ids", "wht", "wfc")
 _PAIR_SLOTS_PER_PARTICLE = 16      # initial pair capacity; grows on overflow
 
 
@@ -133,6 +135,7 @@ class Simulation:
         self.n_free = 0                # rows [0, n_free) free, [n_free, n) fixed
         self._scratch_cap = -1
         self._fixed_start = np.zeros(2, dtype=np.int64)
+        self._row_bufs: dict[str, np.ndarray] = {}     # spare-row buffers (_insert_rows)
         self._alloc_particles(0)
         self._alloc_pairs(0)
         self._grid_for(self.species.radius)
@@ -252,7 +255,7 @@ class Simulation:
         self._fixed_start = start
         moved = not (m == 0 or np.array_equal(order, np.arange(m)))
         if moved:
-            for name in _PARTICLE_3 + _PARTICLE_1 + ("ids", "wht", "wfc"):
+            for name in _ROWS:
                 arr = getattr(self, name)
                 arr[nf:] = arr[nf:][order]
         # what the pair scan reads: the column starts (every ncell[fast]-th cell start) and
@@ -322,10 +325,7 @@ class Simulation:
         nf, kf = self.n_free, int((~fix).sum())
         # rows: [old free, new free, old fixed, new fixed]; the list's rows (free only) stay
         # valid, its references to fixed rows shift by the new free count
-        for name, val in add.items():
-            old = getattr(self, name)
-            setattr(self, name, np.ascontiguousarray(np.concatenate(
-                [old[:nf], val[~fix], old[nf:], val[fix]])))
+        self._insert_rows(add, fix, nf, kf)
         j = self.nbr_j[:int(self.istate[K.IState.N_PAIRS])]
         j[j >= nf] += kf
         rows = int(self.istate[K.IState.LIST_ROWS])
@@ -339,6 +339,29 @@ class Simulation:
             self._sort_fixed()
         self._stale = self._need_list = True
         return new_ids
+
+    def _insert_rows(self, add, fix, nf, kf):
+        """Rows [old free, new free, old fixed, new fixed] of every row array. The arrays are
+        prefix views of buffers with spare rows (grown by 25 % at a time), so an insertion
+        moves only the fixed block, not the whole system into fresh arrays (page faults and
+        all: 13 ms an event at 166,000 rows)."""
+        n0 = len(self.ids)
+        n1 = n0 + len(fix)
+        bufs = self._row_bufs
+        for name, val in add.items():
+            old = getattr(self, name)
+            buf = bufs.get(name)
+            if (buf is None or buf.shape[0] < n1 or buf.shape[1:] != old.shape[1:]
+                    or old.shape[0] != n0 or not old.flags.c_contiguous
+                    or old.__array_interface__["data"][0] != buf.__array_interface__["data"][0]):
+                buf = np.zeros((int(1.25 * n1) + 64,) + old.shape[1:], dtype=old.dtype)
+                buf[:nf] = old[:nf]
+                bufs[name] = buf
+            # the fixed block moves up by kf rows (through a copy: the ranges overlap)
+            buf[nf + kf:n1 - (len(fix) - kf)] = old[nf:].copy()
+            buf[nf:nf + kf] = val[~fix]
+            buf[n1 - (len(fix) - kf):n1] = val[fix]
+            setattr(self, name, buf[:n1])
 
     def add_wall(self, normal, point):
         """Add an infinite planar wall through `point` (m) with unit `normal` pointing from the
@@ -376,9 +399,10 @@ class Simulation:
                                    self.pdelta, self.pf)
         self.istate[K.IState.N_PAIRS] = m
         self.istate[K.IState.LIST_ROWS] = n_rows
-        for name in _PARTICLE_3 + _PARTICLE_1 + ("ids", "wht", "wfc"):
+        first = int(np.argmin(keep))                  # the first row removed
+        for name in _ROWS:
             a = np.ascontiguousarray(getattr(self, name))   # (no copy) so the reshape is a view
-            k = K.compact_rows(keep, a.reshape(a.shape[0], -1))
+            k = K.compact_rows(keep, a.reshape(a.shape[0], -1), first)
             setattr(self, name, a[:k])
         self.n_free = int(keep[:nf].sum())
         # the kept free rows keep their (cell-sorted) order, so the force blocks stay valid
