@@ -238,6 +238,10 @@ def read_ticks():
 
 
 # ---------------------------------------------------------------- small geometry helpers
+#: most work items of the open-axis pair scan (each restarts its column windows)
+SCAN_CHUNKS = 256
+
+
 @njit(cache=True, inline="always")
 def _min_image(d, length, periodic):
     # positions on periodic axes are kept in [lo, lo + L), so |d| < L: one shift suffices
@@ -504,6 +508,98 @@ def _scan_pairs(nf, pos, rad, order, cxyz, col_start, fcs, fixed_col, fixed_fc, 
 
 
 @njit(cache=True, parallel=True)
+def _scan_pairs_open(nf, pos, rad, order, cxyz, col_start, fcs, fixed_col, fixed_fc, box_len,
+                     ncell, stride, periodic, skin, rowcap, rows_j, counts, nchunks):
+    """_scan_pairs for an open (non-periodic) fast axis, the same pairs in the same order, with
+    the column searches shared: the particles of one cell column come in a run of rows,
+    ascending in their fast-axis cell, and so do the windows (cells c - 1 .. c + 1) they need
+    in each of their 9 neighbour columns. The windows are searched for the first particle of
+    a run and slid forward for the others. nchunks contiguous chunks of rows (each starts a
+    run afresh) are the parallel work items."""
+    n = nf
+    fast = 0
+    for ax in range(3):
+        if stride[ax] == 1:
+            fast = ax
+    ax1 = (fast + 1) % 3
+    ax2 = (fast + 2) % 3
+    nfast = ncell[fast]
+    cs1 = stride[ax1] // nfast
+    cs2 = stride[ax2] // nfast
+    lx, ly, lz = box_len[0], box_len[1], box_len[2]
+    px, py, pz = periodic[0], periodic[1], periodic[2]
+    for t in prange(nchunks):
+        r0 = (t * n) // nchunks
+        r1 = ((t + 1) * n) // nchunks
+        cols = np.empty(9, dtype=np.int64)
+        flo = np.empty(9, dtype=np.int64)       # free window [flo, fhi) per column
+        fhi = np.empty(9, dtype=np.int64)
+        xlo = np.empty(9, dtype=np.int64)       # fixed window, relative to nf
+        xhi = np.empty(9, dtype=np.int64)
+        nst = 0
+        cur = -1
+        for a in range(r0, r1):
+            oa = order[a]
+            c1a = cxyz[oa, ax1]
+            c2a = cxyz[oa, ax2]
+            cf = fcs[a]
+            lo = max(cf - 1, 0)
+            hi = min(cf + 1, nfast - 1)
+            col_a = c1a * cs1 + c2a * cs2
+            if col_a != cur:
+                cur = col_a
+                m1, u0, u1, u2 = _neighbour_cells(c1a, ncell[ax1], periodic[ax1])
+                m2, w0, w1, w2 = _neighbour_cells(c2a, ncell[ax2], periodic[ax2])
+                nst = 0
+                for i1 in range(m1):
+                    c1 = _pick(i1, u0, u1, u2) * cs1
+                    for i2 in range(m2):
+                        col = c1 + _pick(i2, w0, w1, w2) * cs2
+                        cols[nst] = col
+                        e0 = col_start[col + 1]
+                        b0 = _first_at_least(fcs, col_start[col], e0, lo)
+                        flo[nst] = b0
+                        fhi[nst] = _first_at_least(fcs, b0, e0, hi + 1)
+                        e0 = fixed_col[col + 1]
+                        b0 = _first_at_least(fixed_fc, fixed_col[col], e0, lo)
+                        xlo[nst] = b0
+                        xhi[nst] = _first_at_least(fixed_fc, b0, e0, hi + 1)
+                        nst += 1
+            else:
+                for j in range(nst):
+                    col = cols[j]
+                    e0 = col_start[col + 1]
+                    q = flo[j]
+                    while q < e0 and fcs[q] < lo:
+                        q += 1
+                    flo[j] = q
+                    q = max(q, fhi[j])
+                    while q < e0 and fcs[q] <= hi:
+                        q += 1
+                    fhi[j] = q
+                    e0 = fixed_col[col + 1]
+                    q = xlo[j]
+                    while q < e0 and fixed_fc[q] < lo:
+                        q += 1
+                    xlo[j] = q
+                    q = max(q, xhi[j])
+                    while q < e0 and fixed_fc[q] <= hi:
+                        q += 1
+                    xhi[j] = q
+            k = 0
+            base = a * rowcap
+            xa, ya, za = pos[a, 0], pos[a, 1], pos[a, 2]
+            ra_skin = rad[a] + skin
+            for j in range(nst):
+                k = _scan_range(max(flo[j], a + 1), fhi[j], k, base, rowcap, rows_j, xa, ya, za,
+                                ra_skin, pos, rad, lx, ly, lz, px, py, pz)
+            for j in range(nst):
+                k = _scan_range(nf + xlo[j], nf + xhi[j], k, base, rowcap, rows_j, xa, ya, za,
+                                ra_skin, pos, rad, lx, ly, lz, px, py, pz)
+            counts[a] = k
+
+
+@njit(cache=True, parallel=True)
 def _compact_pairs(nf, order, inv, rowcap, rows_j, new_start, new_j, new_hist, new_delta,
                    old_start, old_j, old_hist, old_delta, list_rows):
     """Rows into CSR (sorted by b within a row), then the contact history of the old list
@@ -628,8 +724,17 @@ def rebuild(nf, parts, walls, nl, grid, scratch, istate, timers):
                   col_start, fcs, new_blocks, timers)
     _permute_particles(order[:nf], pos, vel, omg, ang, rad, mass, invm, invI, ids, wht, wfc, buf3,
                        buf1, bufi, bufw)
-    _scan_pairs(nf, pos, rad, order, cxyz, col_start, fcs, fixed_col, fixed_fc, box_len, ncell,
-                stride, periodic, skin, rowcap, rows_j, counts)
+    fast = 0
+    for ax in range(3):
+        if stride[ax] == 1:
+            fast = ax
+    if periodic[fast]:
+        _scan_pairs(nf, pos, rad, order, cxyz, col_start, fcs, fixed_col, fixed_fc, box_len,
+                    ncell, stride, periodic, skin, rowcap, rows_j, counts)
+    else:
+        _scan_pairs_open(nf, pos, rad, order, cxyz, col_start, fcs, fixed_col, fixed_fc,
+                         box_len, ncell, stride, periodic, skin, rowcap, rows_j, counts,
+                         min(max(n // 512, 1), SCAN_CHUNKS))
     t0 = _ticks()
     total = 0
     longest = 0
