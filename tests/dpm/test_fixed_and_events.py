@@ -6,6 +6,8 @@
 - a removal keeps the Verlet list and the contact history (no rebuild), and the forces that
   follow equal those of a fresh rebuild;
 - an insertion keeps the contact history of the particles already there;
+- insertions into spare rows and removals compacted from the first removed row give bitwise
+  the trajectory of fresh arrays;
 - a short window of the thesis's own jet (preset thesis-steady) runs, and 1 and 2 threads give
   bitwise the same trajectory on it (the count-balanced force blocks are race-free).
 """
@@ -168,6 +170,57 @@ def test_insertion_keeps_the_history_of_the_particles_already_there():
         np.testing.assert_allclose(after[k][0], h, rtol=1e-12, atol=0)
         assert after[k][1] == d
     assert not (set(new.tolist()) & {i for k in after for i in k})   # in the air: no contact
+
+
+def _insert_rows_concatenate(self, add, fix, nf, kf):
+    """The insertion as fresh arrays, [old free, new free, old fixed, new fixed] (the
+    reference for the spare-row buffers of Simulation._insert_rows)."""
+    for name, val in add.items():
+        old = getattr(self, name)
+        setattr(self, name, np.ascontiguousarray(np.concatenate(
+            [old[:nf], val[~fix], old[nf:], val[fix]])))
+
+
+def test_events_in_spare_rows_match_fresh_arrays(monkeypatch):
+    # insertions and removals, alternated, each followed by steps: the spare-row buffers (and
+    # the removal's compaction from the first removed row) give bitwise the trajectory of
+    # fresh concatenated arrays
+    def history(sim, reference):
+        if reference:
+            monkeypatch.setattr(sim, "_insert_rows",
+                                _insert_rows_concatenate.__get__(sim))
+        rng = np.random.default_rng(5)
+        sim.run(steps=300)
+        out = []
+        for _ in range(6):
+            xy = rng.random((12, 2)) * 0.011 + 0.0005
+            new = np.c_[xy, np.full(12, 0.0185)]
+            sim.add_particles(new[::2])
+            sim.add_particles(new[1::2] + [0, 0, -0.002], fixed=rng.random() < 0.3)
+            sim.run(steps=150)
+            free = sim.particle_ids[~sim.fixed]
+            sim.remove_particles(rng.choice(free, 9, replace=False))
+            sim.run(steps=150)
+            out.append((sim.particle_ids.copy(), sim.positions.copy(), sim.velocities.copy(),
+                        sim.angular_velocities.copy()))
+        return out
+    got = history(_bed_on_base(n_free=200), reference=False)
+    want = history(_bed_on_base(n_free=200), reference=True)
+    for g, w in zip(got, want):
+        for a, b in zip(g, w):
+            np.testing.assert_array_equal(a, b)
+
+
+def test_compact_rows_from_the_first_removed_row_matches_boolean_indexing():
+    rng = np.random.default_rng(2)
+    for n, w in ((1, 3), (50, 3), (400, 6)):
+        a = rng.random((n, w))
+        keep = rng.random(n) > 0.3
+        keep[rng.integers(n)] = False
+        want = a[keep].copy()
+        m = K.compact_rows(keep, a, int(np.argmin(keep)))
+        assert m == len(want)
+        np.testing.assert_array_equal(a[:m], want)
 
 
 def test_rebuild_matches_brute_force_pairs_with_fixed_block():
