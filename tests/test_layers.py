@@ -47,11 +47,16 @@ OUTSIDE = [re.compile(p) for p in (r"\.\./" + WORKSPACE, WORKSPACE + "/peers", "
 
 def repo_files(root: Path, suffixes: set[str]) -> Iterator[Path]:
     """Files of the repository below ``root`` with one of ``suffixes`` (``""``: no suffix),
-    skipping hidden folders other than ``.ci`` and the folders in SKIP_DIRS."""
+    skipping hidden folders other than ``.ci``, the folders in SKIP_DIRS and virtual
+    environments (a folder with a ``pyvenv.cfg``: a user's ``python -m venv venv`` in the
+    checkout holds installed packages, not the project's code)."""
+    venvs = {cfg.parent.relative_to(root).parts for cfg in root.rglob("pyvenv.cfg")}
     for path in sorted(root.rglob("*")):
         rel = path.relative_to(root).parts
         if any((p.startswith(".") and p != ".ci") or p in SKIP_DIRS or p.endswith(".egg-info")
                for p in rel[:-1]):
+            continue
+        if any(rel[:len(v)] == v for v in venvs):
             continue
         if path.is_file() and path.suffix in suffixes:
             yield path
@@ -252,6 +257,18 @@ def test_every_kind_of_sys_path_edit_is_found(tmp_path):
     assert [b.split(":")[0] for b in sys_path_edits(root)] == [
         "benchmarks/a.py", "studies/b.py", "tests/c.py", "tests/d.py", "tests/e.py",
         "tests/f.py"]
+
+
+def test_a_virtual_environment_in_the_checkout_is_not_the_repository(tmp_path):
+    files = {"venv/lib/site-packages/pkg/a.py": "import sys\nsys.path.insert(0, '.')\n",
+             "venv/lib/site-packages/pkg/b.md": "../" + WORKSPACE + "/peers\n"}
+    root = _tree(tmp_path, files)
+    # without its pyvenv.cfg the folder is the project's own, and both findings count
+    assert [b.split(":")[0] for b in sys_path_edits(root)] == ["venv/lib/site-packages/pkg/a.py"]
+    assert len(outside_references(root)) == 1
+    (root / "venv" / "pyvenv.cfg").write_text("home = /usr/bin\n")
+    assert sys_path_edits(root) == []
+    assert outside_references(root) == []
 
 
 def test_references_outside_the_repository_are_found(tmp_path):
