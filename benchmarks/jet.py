@@ -19,7 +19,7 @@ serial part of a rebuild beside it), integration, insertion/removal events, writ
 checkpoints, and the rest (Python between kernels). --repeat keeps the fastest window.
 
 --from-run takes the state from a run directory's last checkpoint instead (a long run's own
-state, e.g. the thesis run at t = 2 s, 2.7e5 free particles): the window runs on a copy
+state, e.g. the thesis run at t = 2.5 s, 2.7e5 free particles): the window runs on a copy
 (without its snapshots), so the run itself is never touched.
 """
 

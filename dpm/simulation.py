@@ -344,7 +344,7 @@ class Simulation:
         """Rows [old free, new free, old fixed, new fixed] of every row array. The arrays are
         prefix views of buffers with spare rows (grown by 25 % at a time), so an insertion
         moves only the fixed block, not the whole system into fresh arrays (page faults and
-        all: 13 ms an event at 166,000 rows)."""
+        all: add_particles took 26 ms an event at 166,000 rows, 5 ms now, both beside a run)."""
         n0 = len(self.ids)
         n1 = n0 + len(fix)
         bufs = self._row_bufs
