@@ -243,6 +243,16 @@ SCAN_CHUNKS = 256
 
 
 @njit(cache=True, inline="always")
+def fast_axis(stride):
+    """The cell axis with stride 1 (the last such: an axis of one cell can share it)."""
+    fast = 0
+    for ax in range(3):
+        if stride[ax] == 1:
+            fast = ax
+    return fast
+
+
+@njit(cache=True, inline="always")
 def _min_image(d, length, periodic):
     # positions on periodic axes are kept in [lo, lo + L), so |d| < L: one shift suffices
     # (a compare instead of a division and a floor in the innermost loops)
@@ -336,10 +346,7 @@ def _assign_cells(nf, pos, box_lo, cell_size, ncell, stride, slow, periodic, cxy
         d = cell[i] // ss
         order[cnt2[d]] = i
         cnt2[d] += 1
-    nfast = 1
-    for ax in range(3):
-        if stride[ax] == 1:
-            nfast = ncell[ax]
+    nfast = ncell[fast_axis(stride)]
     ncolumns = col_start.shape[0] - 1
     for c in range(ncolumns + 1):
         col_start[c] = 0
@@ -396,10 +403,7 @@ def sort_block(pos, box_lo, cell_size, ncell, stride, periodic, order, cell_star
 @njit(cache=True)
 def fast_cells(pos, box_lo, cell_size, ncell, stride, periodic, out):
     """out[i]: the cell of pos[i] along the fast axis (the one with stride 1)."""
-    fast = 0
-    for ax in range(3):
-        if stride[ax] == 1:
-            fast = ax
+    fast = fast_axis(stride)
     for i in range(pos.shape[0]):
         out[i] = _cell_coord(pos[i, fast], box_lo[fast], cell_size[fast], ncell[fast],
                              periodic[fast])
@@ -422,6 +426,25 @@ def _first_at_least(fc, s, e, v):
 
 
 @njit(cache=True, inline="always")
+def _window(fc, s, e, lo, hi):
+    """The rows [b0, b1) of [s, e) with lo <= fc <= hi (fc ascending over [s, e))."""
+    b0 = _first_at_least(fc, s, e, lo)
+    return b0, _first_at_least(fc, b0, e, hi + 1)
+
+
+@njit(cache=True, inline="always")
+def _slide(fc, b0, b1, e, lo, hi):
+    """_window(fc, b0, e, lo, hi) for bounds lo, hi no lower than those that gave [b0, b1):
+    both ends only move forward."""
+    while b0 < e and fc[b0] < lo:
+        b0 += 1
+    b1 = max(b0, b1)
+    while b1 < e and fc[b1] <= hi:
+        b1 += 1
+    return b0, b1
+
+
+@njit(cache=True, inline="always")
 def _scan_range(b0, b1, k, base, rowcap, rows_j, xa, ya, za, ra_skin, pos, rad,
                 lx, ly, lz, px, py, pz):
     """Append the particles b0 <= b < b1 within reach of a to a's row; returns the count."""
@@ -440,28 +463,24 @@ def _scan_range(b0, b1, k, base, rowcap, rows_j, xa, ya, za, ra_skin, pos, rad,
 @njit(cache=True, parallel=True)
 def _scan_pairs(nf, pos, rad, order, cxyz, col_start, fcs, fixed_col, fixed_fc, box_len, ncell,
                 stride, periodic, skin, rowcap, rows_j, counts):
-    """Neighbours of every free particle a within r_a + r_b + skin: the free b > a, then every
-    fixed b (rows >= nf; fixed particles have no rows of their own, so no fixed-fixed pair is
-    ever looked at). The free arrays are already in the new (cell-sorted) order, so a cell
-    column's particles are contiguous and ascending in their fast-axis cell (col_start, fcs);
-    cxyz is still indexed by the old numbering (new a is old order[a]). For each of the 9
-    neighbour columns the rows of the (up to 3) neighbour cells along the fast axis are found
-    in the column: one range when that axis is open, one per cell when it is periodic. Free
-    b: columns and cells with a smaller id hold only smaller indices, so every range starts
-    after a. Fixed b: the static fixed block, cell-sorted with its own column starts and
-    fast-axis cells (fixed_col, fixed_fc, relative to nf). Writes at most rowcap per row;
-    counts holds the true count."""
+    """Neighbours of every free particle a within r_a + r_b + skin when the fast cell axis is
+    periodic (an open one: _scan_pairs_open): the free b > a, then every fixed b (rows >= nf;
+    fixed particles have no rows of their own, so no fixed-fixed pair is ever looked at). The
+    free arrays are already in the new (cell-sorted) order, so a cell column's particles are
+    contiguous and ascending in their fast-axis cell (col_start, fcs); cxyz is still indexed
+    by the old numbering (new a is old order[a]). In each of the 9 neighbour columns the rows
+    of each of the (up to 3, wrapping) neighbour cells along the fast axis are found. Free b:
+    columns and cells with a smaller id hold only smaller indices, so every range starts after
+    a. Fixed b: the static fixed block, cell-sorted with its own column starts and fast-axis
+    cells (fixed_col, fixed_fc, relative to nf). Writes at most rowcap per row; counts holds
+    the true count."""
     n = nf
-    fast = 0
-    for ax in range(3):
-        if stride[ax] == 1:
-            fast = ax
+    fast = fast_axis(stride)
     ax1 = (fast + 1) % 3
     ax2 = (fast + 2) % 3
     nfast = ncell[fast]
     cs1 = stride[ax1] // nfast          # column-id strides
     cs2 = stride[ax2] // nfast
-    merged = not periodic[fast]
     lx, ly, lz = box_len[0], box_len[1], box_len[2]
     px, py, pz = periodic[0], periodic[1], periodic[2]
     for a in prange(n):
@@ -472,16 +491,7 @@ def _scan_pairs(nf, pos, rad, order, cxyz, col_start, fcs, fixed_col, fixed_fc, 
         ra_skin = rad[a] + skin
         m1, u0, u1, u2 = _neighbour_cells(cxyz[oa, ax1], ncell[ax1], periodic[ax1])
         m2, w0, w1, w2 = _neighbour_cells(cxyz[oa, ax2], ncell[ax2], periodic[ax2])
-        cf = cxyz[oa, fast]
-        if merged:
-            mq = 1
-            q0 = max(cf - 1, 0)
-            q1 = q0
-            q2 = q0
-            qhi = min(cf + 1, nfast - 1)
-        else:
-            mq, q0, q1, q2 = _neighbour_cells(cf, nfast, True)
-            qhi = -1
+        mq, q0, q1, q2 = _neighbour_cells(cxyz[oa, fast], nfast, True)
         for i1 in range(m1):
             c1 = _pick(i1, u0, u1, u2) * cs1
             for i2 in range(m2):
@@ -489,19 +499,15 @@ def _scan_pairs(nf, pos, rad, order, cxyz, col_start, fcs, fixed_col, fixed_fc, 
                 s0, e0 = col_start[col], col_start[col + 1]
                 if e0 > a + 1:
                     for i3 in range(mq):
-                        lo = _pick(i3, q0, q1, q2)
-                        hi = qhi if merged else lo
-                        b0 = _first_at_least(fcs, max(s0, a + 1), e0, lo)
-                        b1 = _first_at_least(fcs, b0, e0, hi + 1)
+                        c = _pick(i3, q0, q1, q2)
+                        b0, b1 = _window(fcs, max(s0, a + 1), e0, c, c)
                         k = _scan_range(b0, b1, k, base, rowcap, rows_j, xa, ya, za, ra_skin,
                                         pos, rad, lx, ly, lz, px, py, pz)
                 s0, e0 = fixed_col[col], fixed_col[col + 1]
                 if e0 > s0:
                     for i3 in range(mq):
-                        lo = _pick(i3, q0, q1, q2)
-                        hi = qhi if merged else lo
-                        b0 = _first_at_least(fixed_fc, s0, e0, lo)
-                        b1 = _first_at_least(fixed_fc, b0, e0, hi + 1)
+                        c = _pick(i3, q0, q1, q2)
+                        b0, b1 = _window(fixed_fc, s0, e0, c, c)
                         k = _scan_range(nf + b0, nf + b1, k, base, rowcap, rows_j, xa, ya, za,
                                         ra_skin, pos, rad, lx, ly, lz, px, py, pz)
         counts[a] = k
@@ -510,17 +516,15 @@ def _scan_pairs(nf, pos, rad, order, cxyz, col_start, fcs, fixed_col, fixed_fc, 
 @njit(cache=True, parallel=True)
 def _scan_pairs_open(nf, pos, rad, order, cxyz, col_start, fcs, fixed_col, fixed_fc, box_len,
                      ncell, stride, periodic, skin, rowcap, rows_j, counts, nchunks):
-    """_scan_pairs for an open (non-periodic) fast axis, the same pairs in the same order, with
-    the column searches shared: the particles of one cell column come in a run of rows,
+    """The pair scan of _scan_pairs for an open (non-periodic) fast axis, where a particle's
+    three neighbour cells along it are one range of its column, with the column searches
+    shared: the particles of one cell column come in a run of rows,
     ascending in their fast-axis cell, and so do the windows (cells c - 1 .. c + 1) they need
     in each of their 9 neighbour columns. The windows are searched for the first particle of
     a run and slid forward for the others. nchunks contiguous chunks of rows (each starts a
     run afresh) are the parallel work items."""
     n = nf
-    fast = 0
-    for ax in range(3):
-        if stride[ax] == 1:
-            fast = ax
+    fast = fast_axis(stride)
     ax1 = (fast + 1) % 3
     ax2 = (fast + 2) % 3
     nfast = ncell[fast]
@@ -556,36 +560,17 @@ def _scan_pairs_open(nf, pos, rad, order, cxyz, col_start, fcs, fixed_col, fixed
                     for i2 in range(m2):
                         col = c1 + _pick(i2, w0, w1, w2) * cs2
                         cols[nst] = col
-                        e0 = col_start[col + 1]
-                        b0 = _first_at_least(fcs, col_start[col], e0, lo)
-                        flo[nst] = b0
-                        fhi[nst] = _first_at_least(fcs, b0, e0, hi + 1)
-                        e0 = fixed_col[col + 1]
-                        b0 = _first_at_least(fixed_fc, fixed_col[col], e0, lo)
-                        xlo[nst] = b0
-                        xhi[nst] = _first_at_least(fixed_fc, b0, e0, hi + 1)
+                        flo[nst], fhi[nst] = _window(fcs, col_start[col], col_start[col + 1],
+                                                     lo, hi)
+                        xlo[nst], xhi[nst] = _window(fixed_fc, fixed_col[col],
+                                                     fixed_col[col + 1], lo, hi)
                         nst += 1
             else:
                 for j in range(nst):
                     col = cols[j]
-                    e0 = col_start[col + 1]
-                    q = flo[j]
-                    while q < e0 and fcs[q] < lo:
-                        q += 1
-                    flo[j] = q
-                    q = max(q, fhi[j])
-                    while q < e0 and fcs[q] <= hi:
-                        q += 1
-                    fhi[j] = q
-                    e0 = fixed_col[col + 1]
-                    q = xlo[j]
-                    while q < e0 and fixed_fc[q] < lo:
-                        q += 1
-                    xlo[j] = q
-                    q = max(q, xhi[j])
-                    while q < e0 and fixed_fc[q] <= hi:
-                        q += 1
-                    xhi[j] = q
+                    flo[j], fhi[j] = _slide(fcs, flo[j], fhi[j], col_start[col + 1], lo, hi)
+                    xlo[j], xhi[j] = _slide(fixed_fc, xlo[j], xhi[j], fixed_col[col + 1], lo,
+                                            hi)
             k = 0
             base = a * rowcap
             xa, ya, za = pos[a, 0], pos[a, 1], pos[a, 2]
@@ -724,10 +709,7 @@ def rebuild(nf, parts, walls, nl, grid, scratch, istate, timers):
                   col_start, fcs, new_blocks, timers)
     _permute_particles(order[:nf], pos, vel, omg, ang, rad, mass, invm, invI, ids, wht, wfc, buf3,
                        buf1, bufi, bufw)
-    fast = 0
-    for ax in range(3):
-        if stride[ax] == 1:
-            fast = ax
+    fast = fast_axis(stride)
     if periodic[fast]:
         _scan_pairs(nf, pos, rad, order, cxyz, col_start, fcs, fixed_col, fixed_fc, box_len,
                     ncell, stride, periodic, skin, rowcap, rows_j, counts)

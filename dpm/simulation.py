@@ -239,9 +239,8 @@ class Simulation:
         return True
 
     def _fast_axis(self):
-        """The cell axis with stride 1 (the last such, as the kernels count it: an axis of one
-        cell can share the stride)."""
-        return max(ax for ax in range(3) if self._stride[ax] == 1)
+        """The cell axis with stride 1, by the kernels' rule."""
+        return int(K.fast_axis(self._stride))
 
     def _sort_fixed(self):
         """Cell-sort the fixed block (rows >= n_free) for the current grid and set its cell
