@@ -29,7 +29,8 @@ PRESET_DIR = Path(__file__).resolve().parent / "presets"
 RSA_JAMMING_COVERAGE = 0.547
 
 # [funnel] insertion modes (dpm.jet.JetScenario.top_up) and the largest max_failed accepted:
-# each failure costs one tree query, 10^6 in a row is already hours of Python per event.
+# each failure costs a tree query and a Python iteration; 10^6 in a row took 30 s here
+# (accept_until_failed against a full packing, the machine shared), once per event.
 INSERTION_MODES = ("sweep", "until_failed", "keep_full")
 MAX_FAILED_LIMIT = 1_000_000
 

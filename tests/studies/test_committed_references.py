@@ -1,0 +1,93 @@
+"""The reference folders committed under reference/ (regression tier): complete, small, and
+consistent with today's metric functions.
+
+The report's headline recomputes the DPM reference's metrics from its fields.nc with
+compare.metrics, but takes their error bars from the windows stored in metrics.json; the
+two belong together only while compare.metrics still gives metrics.json's values on that
+field. An intended change of a metric therefore fails here: regenerate the folder's
+metrics (docs/thesis-reference.md, "Regenerate") in the same change.
+"""
+import json
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from compare.metrics import shock_metrics, spread
+from granjet.fields import read_fields
+from studies.headline import REFERENCE_DIR
+from studies.thesis_reference import MAX_BYTES
+
+ROOT = Path(__file__).resolve().parents[2]
+THESIS_FILES = {"fields.nc", "metrics.json", "run.json", "diagnostics.csv", "inputs.json",
+                "config.toml", "top_view.png"}
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, float) and isinstance(b, float):
+        return a == b or (math.isnan(a) and math.isnan(b))
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    return a == b
+
+
+@pytest.mark.parametrize("name", ["thesis-steady", "closure"])
+def test_reference_folder_is_under_the_size_limit(name):
+    folder = ROOT / "reference" / name
+    size = sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
+    assert 0 < size < MAX_BYTES, f"reference/{name}: {size} bytes (limit {MAX_BYTES})"
+
+
+@pytest.fixture(scope="module")
+def thesis():
+    d = REFERENCE_DIR
+    return dict(dir=d, fields=read_fields(d / "fields.nc"),
+                metrics=json.loads((d / "metrics.json").read_text()),
+                run=json.loads((d / "run.json").read_text()))
+
+
+def test_thesis_reference_holds_the_issue_files_and_keys(thesis):
+    assert {p.name for p in thesis["dir"].iterdir()} == THESIS_FILES
+    assert thesis["fields"].attrs["model"] == "dpm"
+    for key in ("inflow_particles_per_s", "phi", "stagnation_x_m", "h_mean_outside_box_m",
+                "steady_error", "length_m", "max_width_m", "h_min_m", "h_mean_inside_m",
+                "spread", "windows", "averaged_s"):
+        assert key in thesis["metrics"], key
+    for key in ("command", "commit", "complete", "simulated_s", "wall_s", "threads", "steps",
+                "peak_free_particles", "fixed_particles", "peak_particles"):
+        assert key in thesis["run"], key
+
+
+def test_thesis_reference_is_a_run_of_its_config_to_its_end_when_complete(thesis):
+    run, m = thesis["run"], thesis["metrics"]
+    cfg = tomllib.loads((thesis["dir"] / "config.toml").read_text())
+    t_end = run["simulated_s"]
+    if run["complete"]:
+        assert t_end == pytest.approx(cfg["run"]["duration"], abs=1e-9)
+    assert 0 < t_end <= cfg["run"]["duration"] + 1e-9
+    assert m["averaged_s"][1] == pytest.approx(t_end, abs=1e-9)
+    assert run["peak_particles"] == run["peak_free_particles"] + run["fixed_particles"]
+    # the diagnostics are thinned, so their largest count is a lower bound of the peak
+    rows = np.genfromtxt(thesis["dir"] / "diagnostics.csv", delimiter=",", names=True)
+    assert rows["time"][-1] == pytest.approx(t_end, abs=1e-9)
+    assert 0 < np.nanmax(rows["present"]) <= run["peak_free_particles"]
+
+
+def test_thesis_reference_metrics_are_todays_metrics_of_its_field(thesis):
+    f, m = thesis["fields"], thesis["metrics"]
+    now = shock_metrics(f)[0].to_dict()
+    stale = {k: (v, m.get(k)) for k, v in now.items() if not _same(v, m.get(k))}
+    assert not stale, f"compare.metrics no longer gives metrics.json's values: {stale}"
+    assert m["phi"] == f.attrs["phi"]
+    e = np.asarray(f["h_err"].values, float)
+    assert m["steady_error"] == float(np.median(e[np.isfinite(e)]))
+    # the error bars are the spread of the stored windows, which are windows of this run
+    assert len(m["windows"]) >= 2
+    got = spread(m["windows"])
+    stale = {k: (v, m["spread"].get(k)) for k, v in got.items()
+             if not _same(v, m["spread"].get(k))}
+    assert not stale, f"metrics.json's spread is not its windows' spread: {stale}"
