@@ -20,7 +20,7 @@ Presets:
   thesis   the full study: zeta 23-29 deg every 0.5 deg x H_f 50-75 mm every 5 mm, 1 mm cells,
            D = 15 mm; DPM at the thesis scale (preset thesis-steady: its 3 s took 14,289 s
            on 2 threads of a 2-core machine, docs/thesis-reference.md; on a single-threaded
-           worker expect ~1.5x that, the dense chute's 2-thread speed-up here) at the
+           worker expect 1.5-1.8x that, the jet's 2-thread speed-up at t = 3 s) at the
            thesis's points (23, 26.7, 29 deg at 50 mm; 26.7 deg at 75 mm).
   tiny     two coarse shallow-flow cases (the tests; seconds).
 """
