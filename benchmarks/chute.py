@@ -18,6 +18,7 @@ alternates the two N times and keeps each code's fastest run.
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import time
 from pathlib import Path
 
@@ -38,6 +39,29 @@ def run_granjet(steps, threads, state=None):
     sim.run(steps=steps)
     loop = time.perf_counter() - t1
     return sim, loop, setup
+
+
+def contacts_per_particle(sim) -> float:
+    npairs = int(sim.istate[K.IState.N_PAIRS])
+    return float((sim.pdelta[:npairs] > 0).sum()) / max(sim.n_free, 1)
+
+
+def _measure(steps, threads, state):
+    sim, loop, setup = run_granjet(steps, threads, state)
+    return dict(loop=loop, setup=setup, n_particles=sim.n_particles, n_free=sim.n_free,
+                timings=dict(sim.timings), rebuilds=sim.rebuilds,
+                pairs=int(sim.istate[K.IState.N_PAIRS]), contacts=contacts_per_particle(sim))
+
+
+def measure_granjet(steps, threads, state=None) -> dict:
+    """run_granjet in a process of its own, returning its figures (loop and setup seconds,
+    particle counts, phase timings, rebuilds, pair slots, contacts per free particle).
+
+    Its OpenMP threads end with that process: under OMP_WAIT_POLICY=ACTIVE an idle thread of
+    ours spins until its process exits, and one left spinning here halved the speed of the
+    2-rank LAMMPS run that followed it in the same command (7.7e6 alone, 3.6e6 after ours)."""
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        return pool.apply(_measure, (steps, threads, state))
 
 
 def run_lammps(steps, threads, state=None):
@@ -68,19 +92,18 @@ def main(argv=None):
         ap.error(f"--repeat = {args.repeat} is not allowed: must be >= 1")
     best, lammps_lines = None, []
     for _ in range(args.repeat):
-        sim, loop, setup = run_granjet(args.steps, args.threads, args.state)
-        if best is None or loop < best[1]:
-            best = (sim, loop, setup)
+        r = measure_granjet(args.steps, args.threads, args.state)
+        if best is None or r["loop"] < best["loop"]:
+            best = r
         if args.vs_lammps:
             lammps_lines.append(run_lammps(args.steps, args.threads, args.state))
-    sim, loop, setup = best
-    ours = sim.n_particles * args.steps / loop
-    t = sim.timings
-    print(f"setup (compile/cache load + first forces, excluded): {setup:.2f} s")
-    print("phases: " + " ".join(f"{k}={v:.3f}s" for k, v in t.items()) +
-          f" rebuilds={sim.rebuilds} pairs={int(sim.istate[K.IState.N_PAIRS])}")
-    print(f"granjet_chute steps={args.steps} particles={sim.n_particles} threads={args.threads} "
-          f"loop_s={loop:.3f} particle_steps_per_s={ours:.4e}")
+    loop = best["loop"]
+    ours = best["n_particles"] * args.steps / loop
+    print(f"setup (compile/cache load + first forces, excluded): {best['setup']:.2f} s")
+    print("phases: " + " ".join(f"{k}={v:.3f}s" for k, v in best["timings"].items()) +
+          f" rebuilds={best['rebuilds']} pairs={best['pairs']}")
+    print(f"granjet_chute steps={args.steps} particles={best['n_particles']} "
+          f"threads={args.threads} loop_s={loop:.3f} particle_steps_per_s={ours:.4e}")
     if args.vs_lammps:
         line, theirs = max(lammps_lines, key=lambda lt: lt[1])
         print(line)

@@ -23,9 +23,9 @@ counts) and, with --vs-lammps, the LAMMPS line (same steps, T MPI ranks for T th
 two LAMMPS neighbour settings (their spread is the yardstick).
 
 The granjet line names the OpenMP wait policy it ran under (``omp_wait=``): PASSIVE unless
-OMP_WAIT_POLICY is exported. ``OMP_WAIT_POLICY=ACTIVE python benchmarks/dense_chute.py ...``
-keeps the idle thread spinning between the kernels, as an MPI rank polls; docs/performance.md
-gives both and when each is the better choice.
+OMP_WAIT_POLICY is exported (ACTIVE keeps an idle thread spinning between the kernels, as an MPI
+rank polls; docs/performance.md measures both). Each granjet run is a process of its own
+(chute.measure_granjet), so no thread of ours spins through the LAMMPS run that follows it.
 """
 
 from __future__ import annotations
@@ -39,11 +39,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-from chute import run_granjet
+from chute import contacts_per_particle, measure_granjet
 from chute_physics import OUTPUT
 from peers import PeerUnavailableError, chute_input, lammps, loop_time, write_lammps_data
 
-from dpm import kernels as K
 from dpm.chute import load_chute, read_state
 from dpm.jet import rough_base_positions
 from dpm.species import Species
@@ -139,11 +138,6 @@ def run_lammps(steps, nprocs, state, skin=0.3, every=1, check=True, output="ther
     return loop_time(log), log
 
 
-def contacts_per_particle(sim) -> float:
-    npairs = int(sim.istate[K.IState.N_PAIRS])
-    return float((sim.pdelta[:npairs] > 0).sum()) / max(sim.n_free, 1)
-
-
 def physics(steps, state):
     results = {}
     for name, kw in SETTINGS.items():
@@ -192,19 +186,20 @@ def main(argv=None):
         return physics(args.steps, state)
     best, theirs = None, None
     for _ in range(args.repeat):
-        sim, loop, setup = run_granjet(args.steps, args.threads, state)
-        if best is None or loop < best[1]:
-            best = (sim, loop, setup)
+        # ours in a process of its own: no thread of ours is left spinning through LAMMPS's run
+        r = measure_granjet(args.steps, args.threads, state)
+        if best is None or r["loop"] < best["loop"]:
+            best = r
         if args.vs_lammps:
             lt, _ = run_lammps(args.steps, args.threads, state)
             if theirs is None or lt.seconds < theirs.seconds:
                 theirs = lt
-    sim, loop, setup = best
-    ours = sim.n_particles * args.steps / loop
-    print(f"setup (compile/cache load + first forces, excluded): {setup:.2f} s")
-    print("phases: " + " ".join(f"{k}={v:.3f}s" for k, v in sim.timings.items())
-          + f" rebuilds={sim.rebuilds} contacts_per_free_particle={contacts_per_particle(sim):.2f}")
-    print(f"granjet_dense steps={args.steps} particles={sim.n_particles} free={sim.n_free} "
+    loop = best["loop"]
+    ours = best["n_particles"] * args.steps / loop
+    print(f"setup (compile/cache load + first forces, excluded): {best['setup']:.2f} s")
+    print("phases: " + " ".join(f"{k}={v:.3f}s" for k, v in best["timings"].items())
+          + f" rebuilds={best['rebuilds']} contacts_per_free_particle={best['contacts']:.2f}")
+    print(f"granjet_dense steps={args.steps} particles={best['n_particles']} free={best['n_free']} "
           f"threads={args.threads} omp_wait={os.environ.get('OMP_WAIT_POLICY', '-')} "
           f"loop_s={loop:.3f} particle_steps_per_s={ours:.4e}")
     if args.vs_lammps:
