@@ -15,6 +15,7 @@ thread (numba's, and OpenMP/BLAS for PyClaw's process).
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
 import re
 import subprocess
@@ -68,6 +69,22 @@ def ours(n: int, steps: int, cfl: float = 0.45, stages: int | None = None) -> di
             "mass_rel_change": abs(st.mass() - m0) / m0}
 
 
+def _ours_with_threads(threads, n, steps, stages):
+    import numba
+
+    if threads is not None:
+        numba.set_num_threads(threads)
+    return dict(ours(n, steps, stages=stages), threads=numba.get_num_threads())
+
+
+def ours_isolated(threads, n, steps, stages=None) -> dict:
+    """ours() in a process of its own: its OpenMP threads end with it, so none of them spins
+    (OMP_WAIT_POLICY=ACTIVE) through the PyClaw run that follows (benchmarks/chute.py's
+    measure_granjet says what such a thread did to LAMMPS)."""
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        return pool.apply(_ours_with_threads, (threads, n, steps, stages))
+
+
 def pyclaw(n: int, steps: int, threads: int | None = None) -> dict:
     if not PEER.is_file():
         raise SystemExit(f"peer script not found: {PEER}")
@@ -103,13 +120,9 @@ def main(argv=None):
     a = p.parse_args(argv)
     if a.n < 4 or a.steps < 1:
         p.error("--n must be >= 4 and --steps >= 1")
-    import numba
-
-    if a.threads is not None:
-        numba.set_num_threads(a.threads)
-    r = ours(a.n, a.steps, stages=a.stages)
+    r = ours_isolated(a.threads, a.n, a.steps, a.stages)
     print(f"swe      N={a.n} cells={r['cells']} steps={r['steps']} stages={r['stages']} "
-          f"threads={numba.get_num_threads()} "
+          f"threads={r['threads']} "
           f"wall_s={r['wall_s']:.3f} cell_updates_per_s={r['cell_updates_per_s']:.3e} "
           f"sim_s_per_wall_s={r['sim_time_per_wall_s']:.4f} hmin={r['hmin']:.4f} "
           f"hmax={r['hmax']:.4f} mass_rel_change={r['mass_rel_change']:.1e}")
