@@ -18,11 +18,10 @@ alternates the two N times and keeps each code's fastest run.
 from __future__ import annotations
 
 import argparse
-import multiprocessing
 import time
 from pathlib import Path
 
-from peers import PeerUnavailableError, lammps_chute
+from peers import PeerUnavailableError, in_own_process, lammps_chute
 
 from dpm import kernels as K
 from dpm.chute import load_chute
@@ -54,14 +53,10 @@ def _measure(steps, threads, state):
 
 
 def measure_granjet(steps, threads, state=None) -> dict:
-    """run_granjet in a process of its own, returning its figures (loop and setup seconds,
-    particle counts, phase timings, rebuilds, pair slots, contacts per free particle).
-
-    Its OpenMP threads end with that process: under OMP_WAIT_POLICY=ACTIVE an idle thread of
-    ours spins until its process exits, and one left spinning here halved the speed of the
-    2-rank LAMMPS run that followed it in the same command (7.7e6 alone, 3.6e6 after ours)."""
-    with multiprocessing.get_context("spawn").Pool(1) as pool:
-        return pool.apply(_measure, (steps, threads, state))
+    """run_granjet in a process of its own (peers.in_own_process: no thread of ours spins
+    through the LAMMPS run after it), returning its figures (loop and setup seconds, particle
+    counts, phase timings, rebuilds, pair slots, contacts per free particle)."""
+    return in_own_process(_measure, steps, threads, state)
 
 
 def run_lammps(steps, threads, state=None):

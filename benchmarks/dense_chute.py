@@ -25,7 +25,8 @@ two LAMMPS neighbour settings (their spread is the yardstick).
 The granjet line names the OpenMP wait policy it ran under (``omp_wait=``): PASSIVE unless
 OMP_WAIT_POLICY is exported (ACTIVE keeps an idle thread spinning between the kernels, as an MPI
 rank polls; docs/performance.md measures both). Each granjet run is a process of its own
-(chute.measure_granjet), so no thread of ours spins through the LAMMPS run that follows it.
+(chute.measure_granjet, peers.in_own_process), so no thread of ours spins through the LAMMPS
+run that follows it.
 """
 
 from __future__ import annotations

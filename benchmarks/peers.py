@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import multiprocessing
 import os
 import re
 import shutil
@@ -42,6 +43,16 @@ PYCLAW_REQUIREMENTS = ("clawpack", "numpy")
 
 class PeerUnavailableError(RuntimeError):
     """A peer could not be installed or started; the message says why and what to try."""
+
+
+def in_own_process(fn, *args):
+    """fn(*args) in a fresh (spawned) process, returning its result. Our measurement runs
+    this way before a peer's: its OpenMP threads end with that process, whereas under
+    OMP_WAIT_POLICY=ACTIVE an idle thread spins until its process exits, and one left
+    spinning halved the speed of the 2-rank LAMMPS run that followed it in the same command
+    (7.7e6 particle-steps/s alone, 3.6e6 after ours)."""
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        return pool.apply(fn, args)
 
 
 def cache_dir() -> Path:

@@ -15,7 +15,6 @@ thread (numba's, and OpenMP/BLAS for PyClaw's process).
 from __future__ import annotations
 
 import argparse
-import multiprocessing
 import os
 import re
 import subprocess
@@ -24,7 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from peers import PeerUnavailableError, pyclaw_python
+from peers import PeerUnavailableError, in_own_process, pyclaw_python
 
 PEER = Path(__file__).resolve().with_name("pyclaw_dambreak.py")
 
@@ -78,11 +77,9 @@ def _ours_with_threads(threads, n, steps, stages):
 
 
 def ours_isolated(threads, n, steps, stages=None) -> dict:
-    """ours() in a process of its own: its OpenMP threads end with it, so none of them spins
-    (OMP_WAIT_POLICY=ACTIVE) through the PyClaw run that follows (benchmarks/chute.py's
-    measure_granjet says what such a thread did to LAMMPS)."""
-    with multiprocessing.get_context("spawn").Pool(1) as pool:
-        return pool.apply(_ours_with_threads, (threads, n, steps, stages))
+    """ours() in a process of its own (peers.in_own_process: no thread of ours spins through
+    the PyClaw run after it)."""
+    return in_own_process(_ours_with_threads, threads, n, steps, stages)
 
 
 def pyclaw(n: int, steps: int, threads: int | None = None) -> dict:
