@@ -50,7 +50,9 @@ def _measure(steps, threads, state):
     sim, loop, setup = run_granjet(steps, threads, state)
     return dict(loop=loop, setup=setup, n_particles=sim.n_particles, n_free=sim.n_free,
                 timings=dict(sim.timings), rebuilds=sim.rebuilds,
-                pairs=int(sim.istate[K.IState.N_PAIRS]), contacts=contacts_per_particle(sim))
+                pairs=int(sim.istate[K.IState.N_PAIRS]), contacts=contacts_per_particle(sim),
+                inner=int(sim.in_count[:sim.n_free].sum()), walls=len(sim.walls),
+                angles=bool(sim.track_angles))
 
 
 def measure_granjet(steps, threads, state=None) -> dict:

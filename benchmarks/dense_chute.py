@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """granjet against LAMMPS on a dense chute flow of the thesis's particles (the jet's regime).
 
-    python benchmarks/dense_chute.py [--steps 2000] [--threads 1] [--vs-lammps] [--repeat N]
+    python benchmarks/dense_chute.py [--particles 45000] [--steps 2000] [--threads 1]
+                                     [--vs-lammps] [--repeat N]
     python benchmarks/dense_chute.py --physics [--steps 2000]
 
 The LAMMPS chute benchmark (benchmarks/chute.py) is nearly a gas (~0.1 contacts a particle);
@@ -15,6 +16,12 @@ force = m_eff gamma v with gamma = the thesis's pair dashpot / (m/2), so free pa
 thesis's dashpot exactly; lever arm = radius; `fix freeze` base) and start from the very same
 doubles. The state is built once by our solver (lattice poured on the base, settled 0.05 s)
 and cached in ``~/.cache/granjet-bench/`` (``GRANJET_BENCH_DIR``).
+
+--particles sets the size: the box's floor grows with it at the same 2:1 aspect and depth
+(64 d x 32 d holds 45,414 free particles; ``--particles 300000``, 164 d x 82 d, holds ~300,000,
+the size of the thesis jet's late state, whose arrays do not fit in the 32 MB L3 as the 45k
+chute's do). The state is built once per size (the settling pour of 0.05 s is timed and
+printed).
 
 Prints ``granjet_dense ... particle_steps_per_s=Y`` (all particles, base included, as LAMMPS
 counts) and, with --vs-lammps, the LAMMPS line (same steps, T MPI ranks for T threads) and
@@ -53,7 +60,8 @@ from granjet.atomic import atomic_path
 D = 6.0e-4                       # particle diameter, m
 RHO = 1442.0                     # kg/m^3
 ANGLE = 26.7                     # deg
-LX, LY, DEPTH = 64, 32, 20       # box and flow depth in diameters
+LX, LY, DEPTH = 64, 32, 20       # the default box and flow depth in diameters
+FREE_DEFAULT = 45414             # free particles the default box holds (measured)
 SETTLE_S = 0.05                  # s of our solver from the lattice to the benchmark state
 SETTINGS = {"skin 0.3 d, check every step": dict(skin=0.3, every=1, check=True),
             "skin 0.1 d, check every step": dict(skin=0.1, every=1, check=True)}
@@ -74,15 +82,22 @@ def thesis_constants() -> dict:
                 dt=sp.timestep, gravity=9.81, angle_deg=ANGLE)
 
 
-def build_state(path: Path) -> Path:
+def box_for(particles: int) -> tuple[int, int]:
+    """The floor (LX, LY) in diameters that holds about `particles` free particles at the
+    default's depth and 2:1 aspect (even numbers, so the close-packed under-layer tiles)."""
+    s = math.sqrt(particles / FREE_DEFAULT)
+    return 2 * max(4, round(LX * s / 2)), 2 * max(2, round(LY * s / 2))
+
+
+def build_state(path: Path, lx_d: int = LX, ly_d: int = LY) -> Path:
     """Pour a lattice on a rough base with our solver and save the chute state (npz)."""
     c = thesis_constants()
     rng = np.random.default_rng(2024)
-    lx, ly = LX * D, LY * D
+    lx, ly = lx_d * D, ly_d * D
     base = rough_base_positions((0.0, lx), (0.0, ly), D, 0.50, rng, z=0.0)
     # below it a close-packed layer plays the part of the jet's planar wall (nothing falls
     # through the rough layer's gaps), as frozen particles both codes treat alike
-    hx, hy = LX, int(round(LY / (math.sqrt(3) / 2)))
+    hx, hy = lx_d, int(round(ly_d / (math.sqrt(3) / 2)))
     under = np.array([[(i + 0.5 * (j % 2)) * lx / hx, j * ly / hy, -0.5 * D]
                       for j in range(hy) for i in range(hx)])
     base = np.vstack([base, under])
@@ -119,9 +134,31 @@ def build_state(path: Path) -> Path:
     return path
 
 
-def dense_state() -> Path:
-    path = cache_dir() / f"dense_chute_{LX}x{LY}x{DEPTH}_v2.npz"
-    return path if path.is_file() else build_state(path)
+def dense_state(particles: int = FREE_DEFAULT) -> Path:
+    lx, ly = (LX, LY) if particles == FREE_DEFAULT else box_for(particles)
+    path = cache_dir() / f"dense_chute_{lx}x{ly}x{DEPTH}_v2.npz"
+    return path if path.is_file() else build_state(path, lx, ly)
+
+
+def traffic(r: dict) -> dict[str, float]:
+    """Bytes a step must move to and from memory at least, per free particle, by phase, when
+    the state does not fit in the cache (nothing survives in it from one step to the next):
+    every array a kernel reads once, every array it writes twice (the write-allocate read and
+    the write back); the partner b of a pair is assumed in cache (the rows are cell-sorted).
+    A model of the kernels' streams, not a counter reading: set against the STREAM probe
+    (benchmarks/stream.py) it says how near the phase runs to the memory's bandwidth."""
+    n = r["n_free"]
+    inner, contacts = r["inner"] / n, r["contacts"]
+    force = (5 * 8 + 3 * 24        # nbr_start, in_count, rad, invm (+ pdelta of row) | pos vel omg
+             + 2 * 2 * 24          # frc, trq: read-modify-write
+             + inner * (8 + 8 + 8)                 # in_k, nbr_j, pdelta of every inner pair
+             + contacts * (2 * 24 + 2 * 24 + 8))   # hist rw, pf written, pdelta written
+    integrate = (4 * 2 * 24        # pos, vel, omg, disp: read-modify-write
+                 + 2 * 2 * 24      # frc, trq read, then cleared
+                 + 3 * 8           # mass, invm, invI
+                 + (2 * 24 if r["angles"] else 0)
+                 + r["walls"] * 2 * 2 * 24)        # wall springs and forces cleared
+    return dict(force=force, integrate=integrate)
 
 
 def run_lammps(steps, nprocs, state, skin=0.3, every=1, check=True, output="thermo 1000"):
@@ -176,7 +213,12 @@ def build_parser() -> argparse.ArgumentParser:
                                  epilog="examples:\n"
                                         "  python benchmarks/dense_chute.py --steps 1000 "
                                         "--vs-lammps --repeat 2\n"
+                                        "  python benchmarks/dense_chute.py --particles 300000 "
+                                        "--steps 500 --vs-lammps --threads 2\n"
                                         "  python benchmarks/dense_chute.py --physics")
+    ap.add_argument("--particles", type=int, default=FREE_DEFAULT,
+                    help="free particles of the state, about (default %(default)s: the 64 d x "
+                         "32 d chute)")
     ap.add_argument("--steps", type=int, default=2000, help="timed steps (default %(default)s)")
     ap.add_argument("--threads", type=int, default=1,
                     help="numba threads of ours, MPI ranks of LAMMPS (default %(default)s)")
@@ -196,10 +238,12 @@ def main(argv=None):
     for name in ("steps", "threads", "repeat"):
         if getattr(args, name) < 1:
             ap.error(f"--{name} = {getattr(args, name)} is not allowed: must be >= 1")
+    if not 1000 <= args.particles <= 5_000_000:
+        ap.error(f"--particles = {args.particles} is not allowed: must be 1000-5000000")
     print(machine_line(threads=args.threads,
                        lammps_ranks=args.threads if (args.vs_lammps or args.physics) else 0),
           flush=True)
-    state = dense_state()
+    state = dense_state(args.particles)
     if args.physics:
         return physics(args.steps, state)
     best, theirs = None, None
@@ -217,6 +261,12 @@ def main(argv=None):
     print(f"setup (compile/cache load + first forces, excluded): {best['setup']:.2f} s")
     print("phases: " + " ".join(f"{k}={v:.3f}s" for k, v in best["timings"].items())
           + f" rebuilds={best['rebuilds']} contacts_per_free_particle={best['contacts']:.2f}")
+    b = traffic(best)
+    per_step = {k: best["timings"][k] for k in ("force", "integrate")}
+    print("memory traffic (model, bytes per free particle-step; achieved GB/s): " + " ".join(
+        f"{k}={v:.0f}B ({v * best['n_free'] * args.steps / max(per_step[k], 1e-12) / 1e9:.2f}"
+        " GB/s)" for k, v in b.items())
+        + f" inner_pairs_per_free_particle={best['inner'] / best['n_free']:.2f}")
     print(f"granjet_dense steps={args.steps} particles={best['n_particles']} free={best['n_free']} "
           f"threads={args.threads} omp_wait={os.environ.get('OMP_WAIT_POLICY', '-')} "
           f"loop_s={loop:.3f} particle_steps_per_s={ours:.4e}")

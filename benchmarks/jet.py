@@ -79,6 +79,7 @@ def window(src: Path, events: int, threads: int) -> dict:
         sim = r.sim
         sim.reset_timings()
         steps0, n_free, n_all = sim.step_count, r.scen.n_free(), sim.n_particles
+        rebuilds0 = sim.rebuilds
         t0 = time.perf_counter()
         r.run(progress=False, max_events=events)
         r.checkpoint()
@@ -87,7 +88,8 @@ def window(src: Path, events: int, threads: int) -> dict:
         steps = sim.step_count - steps0
         return dict(wall=wall, steps=steps, t0=sim.time - steps * sim.dt,
                     free=(n_free + r.scen.n_free()) / 2, all=(n_all + sim.n_particles) / 2,
-                    fixed=r.scen.n_fixed, timings=dict(sim.timings), rebuilds=sim.rebuilds)
+                    fixed=r.scen.n_fixed, timings=dict(sim.timings),
+                    rebuilds=sim.rebuilds - rebuilds0)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -132,7 +134,8 @@ def main(argv=None):
     free_ps, all_ps = res["free"] * steps / wall, res["all"] * steps / wall
     print(f"granjet_jet preset={PRESET} t0={res['t0']:.4f}s steps={steps} threads={args.threads} "
           f"free={res['free']:.0f} fixed={res['fixed']} wall_s={wall:.2f} "
-          f"free_particle_steps_per_s={free_ps:.4e} all_particle_steps_per_s={all_ps:.4e}")
+          f"free_particle_steps_per_s={free_ps:.4e} all_particle_steps_per_s={all_ps:.4e} "
+          f"rebuilds={res['rebuilds']} events={args.events}")
     phases = {"forces": t["force"], "neighbour lists": t["neighbour"],
               "  of which serial": t["neighbour_serial"], "integration": t["integrate"],
               "insertion/removal events": t.get("boundaries", 0.0),
