@@ -35,14 +35,10 @@ from granjet.errors import ConfigError, GranjetError, PhiEstimationError
 from granjet.fields import read_fields, write_netcdf
 
 from .coarse_grain import (
-    COLUMN_RULE,
-    PLATE_FLOW_RULE,
     CGGrid,
     CGParams,
-    coarse_grain_snapshots,
-    column_vz,
     load_snapshot,
-    plate_flow,
+    reduce_plate_flow,
     section_flux,
     snapshot_from_mercury,
 )
@@ -137,30 +133,15 @@ def _coarse_grain(args, snaps):
         raise ConfigError(f"extent = {extent!r} is empty; pass --extent x0 x1 y0 y1")
     d = float(2 * np.mean(snaps[-1]["radius"][~snaps[-1]["fixed"]]))
     z_cut = args.z_cut_per_d * d
-    s0 = snaps[-1]
-    cvz = None
-    if args.column_fraction > 0:
-        if not (np.isfinite(s0["fall_height_m"]) and np.isfinite(s0["inclination_deg"])):
-            raise ConfigError("the falling-column rule needs the snapshots' fall_height_m and "
-                              "inclination_deg; pass --column-fraction 0 to keep the column")
-        cvz = column_vz(s0["fall_height_m"], s0["inclination_deg"],
-                        float(np.linalg.norm(s0["gravity"])), args.column_fraction)
-    flow = [plate_flow(s, z_cut, column_vz=cvz) for s in snaps]
-    rule = PLATE_FLOW_RULE + ("; " + COLUMN_RULE.format(fraction=args.column_fraction)
-                              if cvz is not None else "")
     grid = CGGrid.plate(*extent, dx=args.dx)
     params = CGParams(width=args.width, kernel=args.kernel)
     phi = "auto" if args.phi == "auto" else float(args.phi)
     phi_box = tuple(args.phi_box) if args.phi_box else _default_phi_box(extent)
-    res = coarse_grain_snapshots(flow, grid, params, z_extent=z_cut, phi=phi, phi_box=phi_box,
-                                 min_count=args.min_count,
-                                 n_windows=min(args.windows, len(flow)),
-                                 base_layer=args.base_layer_per_d * d,
-                                 attrs={"source_run": str(args.run_dir),
-                                        "plate_flow_rule": rule,
-                                        "z_cut_m": z_cut,
-                                        "base_layer_m": args.base_layer_per_d * d,
-                                        "column_vz_m_s": np.nan if cvz is None else cvz})
+    res, rule, cvz = reduce_plate_flow(
+        snaps, grid, params, z_cut=z_cut, column_fraction=args.column_fraction,
+        base_layer=args.base_layer_per_d * d, phi=phi, phi_box=phi_box,
+        min_count=args.min_count, n_windows=min(args.windows, len(snaps)),
+        attrs={"source_run": str(args.run_dir)})
     cg = {"phi": res.fields.attrs["phi"], "phi_box_m": list(phi_box), "width_m": args.width,
           "kernel": args.kernel, "dx_m": args.dx, "n_snapshots": len(snaps),
           "time_window_s": [float(snaps[0]["time"]), float(snaps[-1]["time"])],

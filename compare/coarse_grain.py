@@ -989,6 +989,42 @@ def coarse_grain_snapshots(snaps, grid: CGGrid, params: CGParams = CGParams(), *
     return CGRun(fields=fields, per_time=per_time, raw=avg, windows=windows)
 
 
+def reduce_plate_flow(snaps, grid: CGGrid, params: CGParams, *, z_cut: float,
+                      column_fraction: float, base_layer: float, phi="auto",
+                      phi_box=(0.10, 0.15, 0.05, 0.10), min_count: float = 10.0,
+                      n_windows: int = 1, attrs: dict | None = None
+                      ) -> tuple[CGRun, str, float | None]:
+    """The plate flow of a DPM run's snapshots, coarse-grained: the one reduction that
+    ``granjet compare``, the study's DPM cases and the thesis references share.
+
+    z_cut [m]: :func:`plate_flow`'s height above the base; column_fraction: the falling-column
+    rule's fraction of the fall speed (:func:`column_vz`; 0 keeps the column), needing the
+    snapshots' ``fall_height_m`` and ``inclination_deg``; base_layer [m]: the basal layer of
+    ``u_base``. The rule's text and the column's v_z bound go into the Fields' attrs
+    (``plate_flow_rule``, ``z_cut_m``, ``base_layer_m``, ``column_vz_m_s``). Returns (the
+    :class:`CGRun`, the rule's text, the v_z bound [m/s] or None).
+    """
+    check_range("column_fraction", column_fraction, 0.0, 1.0)
+    check_range("base_layer", base_layer, 0.0, None, lo_open=True)
+    s0 = snaps[-1]
+    cvz = None
+    if column_fraction > 0:
+        if not (np.isfinite(s0["fall_height_m"]) and np.isfinite(s0["inclination_deg"])):
+            raise ConfigError("the falling-column rule needs the snapshots' fall_height_m and "
+                              "inclination_deg; set column_fraction = 0 to keep the column")
+        cvz = column_vz(s0["fall_height_m"], s0["inclination_deg"],
+                        float(np.linalg.norm(s0["gravity"])), column_fraction)
+    flow = [plate_flow(s, z_cut, column_vz=cvz) for s in snaps]
+    rule = PLATE_FLOW_RULE + ("; " + COLUMN_RULE.format(fraction=column_fraction)
+                              if cvz is not None else "")
+    attrs = dict(attrs or {}, plate_flow_rule=rule, z_cut_m=z_cut, base_layer_m=base_layer,
+                 column_vz_m_s=np.nan if cvz is None else cvz)
+    res = coarse_grain_snapshots(flow, grid, params, z_extent=z_cut, phi=phi, phi_box=phi_box,
+                                 min_count=min_count, n_windows=n_windows,
+                                 base_layer=base_layer, attrs=attrs)
+    return res, rule, cvz
+
+
 # ------------------------------------------------------------ depth profiles of periodic boxes
 _EXTENSIVE = {"count": "m^-3", "density": "kg m^-3", "volume": "1", "momentum": "kg m^-2 s^-1",
               "mvv": "kg m^-1 s^-2", "contact_stress": "Pa", "ifd": "N m^-3"}

@@ -132,6 +132,11 @@ class DpmCase:
     phi_box: (x0, x1, y0, y1) [m]; None: 20-60 mm down-slope of the jet's impact point, within
         20 mm of the centreline (where the quick preset's flow is; the thesis's box
         0.10-0.15 x 0.05-0.10 m lies off its plate).
+    column_fraction: the falling-column rule (compare.coarse_grain.column_vz): below z_cut,
+        free particles falling faster than this fraction of the jet's plate-normal impact
+        speed are the column, not the layer, and are left out [1], in [0, 1]; 0 keeps them.
+    base_layer_per_d: the basal layer whose velocity is u_base (the stagnation point's
+        u reversal), in particle diameters above the base.
     engine: which code runs the particles: ``"granjet"`` (ours, dpm.runner) or ``"lammps"``
         (the jet exported by dpm.lammps and run by LAMMPS on ``threads`` MPI ranks; its dumps
         read back through dpm.io.lammps, reduced the same way). Left out of the case's identity
@@ -158,6 +163,8 @@ class DpmCase:
     phi_box: tuple | None = None
     series: str = "dpm"
     engine: str = "granjet"
+    column_fraction: float = 0.6
+    base_layer_per_d: float = 2.0
 
     model = "dpm"
 
@@ -175,6 +182,8 @@ class DpmCase:
         check_range("average_from", self.average_from, 0.0, 1.0, hi_open=True)
         _check("z_cut_per_d", self.z_cut_per_d, 0.0, 1e4)
         check_range("min_count", self.min_count, 0.0, None)
+        check_range("column_fraction", self.column_fraction, 0.0, 1.0)
+        _check("base_layer_per_d", self.base_layer_per_d, 0.0, 100.0)
         if not (isinstance(self.n_windows, int) and 2 <= self.n_windows <= 100):
             raise ConfigError(f"n_windows = {self.n_windows!r} is outside the allowed range "
                               "[2, 100] (an integer)")
@@ -298,8 +307,12 @@ Case = SweCase | DpmCase
 def case_config(case) -> dict:
     """JSON-ready config of a case (the identity a rerun compares)."""
     d = asdict(case)
-    if d.get("engine") == "granjet":        # the default engine: ids as before it existed
-        del d["engine"]
+    # options at their defaults are left out, so the ids (the run folders) of cases made
+    # before the options existed stay; store.SCHEMA says whether a reduction is current
+    for key, default in (("engine", "granjet"), ("column_fraction", 0.6),
+                         ("base_layer_per_d", 2.0)):
+        if key in d and d[key] == default:
+            del d[key]
     d["model"] = case.model
     d["kind"] = type(case).__name__
     return json.loads(json.dumps(d))

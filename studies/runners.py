@@ -222,19 +222,12 @@ def _run_snapshots(run_dir):
 def _dpm_coarse_grain(case: DpmCase, cfg, run_dir, attrs):
     """The plate flow of the late snapshots coarse-grained on the plate's depth grid; phi
     from (5.5), falling back to ``case.phi_fallback`` when it cannot be estimated."""
-    from compare.coarse_grain import (
-        PLATE_FLOW_RULE,
-        CGGrid,
-        CGParams,
-        coarse_grain_snapshots,
-        plate_flow,
-    )
+    from compare.coarse_grain import CGGrid, CGParams, reduce_plate_flow
 
     dd = cfg.species.diameter
     z_cut = case.z_cut_per_d * dd
     t_from = case.average_from * cfg.run.duration
-    snaps = [plate_flow(s, z_cut) for s in _run_snapshots(run_dir)
-             if s["time"] >= t_from - 1e-9]
+    snaps = [s for s in _run_snapshots(run_dir) if s["time"] >= t_from - 1e-9]
     if not snaps:
         raise ConfigError(f"average_from = {case.average_from!r} leaves no snapshot in "
                           f"{run_dir}")
@@ -243,23 +236,24 @@ def _dpm_coarse_grain(case: DpmCase, cfg, run_dir, attrs):
     params = CGParams(width=case.cg_width_per_d * dd)
     ix, iy = attrs["impingement_x_m"], attrs["impingement_y_m"]
     phi_box = case.phi_box or (ix + 0.02, ix + 0.06, iy - 0.02, iy + 0.02)
-    attrs = dict(attrs, plate_flow_rule=PLATE_FLOW_RULE, z_cut_m=z_cut)
-    kw = dict(z_extent=z_cut, phi_box=phi_box, min_count=case.min_count,
+    kw = dict(z_cut=z_cut, column_fraction=case.column_fraction,
+              base_layer=case.base_layer_per_d * dd, phi_box=phi_box, min_count=case.min_count,
               n_windows=min(case.n_windows, len(snaps)), attrs=attrs)
     phi_source = "auto (5.5)"
     try:
-        cg = coarse_grain_snapshots(snaps, grid, params, phi=case.phi, **kw)
+        cg, rule, cvz = reduce_plate_flow(snaps, grid, params, phi=case.phi, **kw)
     except PhiEstimationError as e:
         if case.phi != "auto":
             raise
         phi_source = f"fallback {case.phi_fallback} ({e})"
-        cg = coarse_grain_snapshots(snaps, grid, params, phi=case.phi_fallback, **kw)
+        cg, rule, cvz = reduce_plate_flow(snaps, grid, params, phi=case.phi_fallback, **kw)
     cg.fields.attrs["phi_source"] = phi_source
     info = {"width_m": params.width, "dx_m": float(grid.x[1] - grid.x[0]), "z_cut_m": z_cut,
             "n_snapshots": len(snaps), "n_windows": len(cg.windows),
             "time_window_s": [float(snaps[0]["time"]), float(snaps[-1]["time"])],
             "min_count_5_13": case.min_count, "phi_box_m": list(phi_box),
-            "plate_flow_rule": PLATE_FLOW_RULE}
+            "plate_flow_rule": rule, "base_layer_m": case.base_layer_per_d * dd,
+            "column_vz_m_s": cvz}
     return cg, phi_source, info
 
 

@@ -20,7 +20,9 @@ from granjet.atomic import atomic_open
 
 from .cases import case_config, case_id
 
-SCHEMA = 2
+#: 3: DPM cases reduced by compare.coarse_grain.reduce_plate_flow (falling-column rule,
+#: basal velocity), so an older DPM case is re-reduced from its kept run
+SCHEMA = 3
 """Version of metrics.json (2: flow-based metrics with error bars); another version is broken."""
 
 
