@@ -105,11 +105,15 @@ def dpm_fields(src: Path, out: Path):
                       "folder), dpm_fields.nc (a granjet compare folder) nor snapshots/ (a run)")
 
 
-def friction(name: str):
+def friction(name: str, particle_diameter_m: float | None = None):
+    """The law ``name``; 'default' and the laws calibrated on our particles are made for
+    particles of ``particle_diameter_m`` (swe.jet.calibrated_friction)."""
     import importlib
     J = importlib.import_module("swe.jet")   # the module, not the function swe.jet
     if name == "default":
-        return J.DEFAULT_FRICTION
+        name = "closure"
+    if name in J.CALIBRATED:
+        return J.calibrated_friction(name, particle_diameter_m)
     if name not in J.FRICTION_LAWS:
         raise ConfigError(f"friction = {name!r} is not allowed: must be 'default' or one of "
                           f"{sorted(J.FRICTION_LAWS)}")
@@ -277,6 +281,7 @@ def run(args) -> dict:
         fields = fields.isel(time=-1)
     inp = json.loads((inputs_dir / "inputs.json").read_text()) if inputs_dir else {}
     d = float(fields.attrs.get("particle_diameter_m", 6e-4))
+    law = friction(args.friction, d)       # the law of the run's own particles
     impact = (float(inp.get("impact_x_m", fields.attrs.get("impingement_x_m", np.nan))),
               float(inp.get("impact_y_m", fields.attrs.get("impingement_y_m", np.nan))))
     if not all(map(math.isfinite, impact)):

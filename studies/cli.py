@@ -68,6 +68,8 @@ COMMANDS = (
             "the shallow-flow model's terms"),
     Command("predict", "studies.predict", "each DPM case against its matched shallow flow for "
             "every model variant, scored"),
+    Command("thin-friction", "studies.thin_friction", "refit the friction law to the chute "
+            "flows and a DPM jet's thin sheet"),
 )
 """Every subcommand but ``bench`` (benchmarks are scripts of the source tree, below)."""
 

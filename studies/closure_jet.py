@@ -54,7 +54,9 @@ def main(argv=None) -> int:
     import swe
     from studies.swe_jet import run_case
 
-    laws = importlib.import_module("swe.jet").FRICTION_LAWS
+    J = importlib.import_module("swe.jet")
+    # the laws calibrated on our particles by name: from_dpm makes them of the run's particles
+    laws = {k: (k if k in J.CALIBRATED else v) for k, v in J.FRICTION_LAWS.items()}
     a.out.mkdir(parents=True, exist_ok=True)
     for d in a.from_dpm:
         for law in a.laws:

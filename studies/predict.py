@@ -24,10 +24,14 @@ Variants (:data:`VARIANTS`): ``jg-illustrative`` (Johnson & Gray's inviscid impa
 hand-picked friction), ``jg-calibrated`` (inviscid impact, the friction law calibrated on our
 DPM chute flows), ``dissipative`` (the impact with Coulomb friction on the jet's normal
 momentum flux, swe.jet's ``impact="dissipative"``, with the calibrated law),
-``dissipative-illustrative`` (the same impact with the hand-picked friction).
+``dissipative-illustrative`` (the same impact with the hand-picked friction),
+``dissipative-thin`` (the same impact with the law refitted to a jet's thin sheet,
+``granjet thin-friction``). The calibrated laws are laws of h / d: each case gets the law made
+of its own particles (``swe.jet.calibrated_friction`` at the run's diameter).
 Writes ``DIR/predictions.json`` and ``DIR/<case>_centreline.png``, the shallow-flow Fields to
 ``CACHE/<case>_<variant>.nc`` (default ``DIR/swe``; reused unless --rerun); prints one table
-row per case and variant.
+row per case and variant. --keep keeps what DIR/predictions.json already holds for the cases
+and variants not run this time (the centreline figure then draws the cached ones).
 
 example:
   granjet predict runs/quick_cmp reference/thesis-steady --out results/predict
@@ -59,16 +63,18 @@ PROFILE_TOL = 0.20
 def _variants():
     import importlib
     J = importlib.import_module("swe.jet")
+    # a name of swe.jet.CALIBRATED: swe.from_dpm makes the law of the run's own particles
     v = {"jg-illustrative": dict(friction=J.ILLUSTRATIVE_FRICTION, impact="inviscid"),
-         "jg-calibrated": dict(friction=J.DEFAULT_FRICTION, impact="inviscid")}
-    if "dissipative" in getattr(J, "IMPACT_MODELS", ()):
-        v["dissipative"] = dict(friction=J.DEFAULT_FRICTION, impact="dissipative")
-        v["dissipative-illustrative"] = dict(friction=J.ILLUSTRATIVE_FRICTION,
-                                             impact="dissipative")
+         "jg-calibrated": dict(friction="closure", impact="inviscid"),
+         "dissipative": dict(friction="closure", impact="dissipative"),
+         "dissipative-illustrative": dict(friction=J.ILLUSTRATIVE_FRICTION,
+                                          impact="dissipative"),
+         "dissipative-thin": dict(friction="thin", impact="dissipative")}
     return v
 
 
-VARIANT_NAMES = ("jg-illustrative", "jg-calibrated", "dissipative", "dissipative-illustrative")
+VARIANT_NAMES = ("jg-illustrative", "jg-calibrated", "dissipative", "dissipative-illustrative",
+                 "dissipative-thin")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -88,6 +94,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--cache", help="folder of the shallow-flow Fields (default: DIR/swe)")
     ap.add_argument("--rerun", action="store_true",
                     help="run the shallow flows again even where DIR holds their Fields")
+    ap.add_argument("--keep", action="store_true",
+                    help="keep DIR/predictions.json's other cases and variants (default: the "
+                         "file holds this run's only)")
     return ap
 
 
@@ -203,7 +212,8 @@ def _fig(case, runs, path):
 
 
 def predict(paths, out: Path, variants, t_end: float, rerun: bool = False,
-            cache: Path | None = None, cell_size_per_d: float | None = None) -> dict:
+            cache: Path | None = None, cell_size_per_d: float | None = None,
+            keep: bool = False) -> dict:
     from compare.budget import impact_zone
     from compare.metrics import shock_metrics, wet_depth
     from granjet.fields import read_fields, write_netcdf
@@ -219,6 +229,14 @@ def predict(paths, out: Path, variants, t_end: float, rerun: bool = False,
     cache.mkdir(parents=True, exist_ok=True)
     res = {"criteria": {"scored": list(SCORED), "rel_tol": REL_TOL, "err_factor": ERR_FACTOR,
                         "profile_l1_tol": PROFILE_TOL}, "cases": {}}
+    old = {}
+    if keep and (out / "predictions.json").is_file():
+        prev = json.loads((out / "predictions.json").read_text())
+        if prev.get("criteria") != res["criteria"]:
+            raise ConfigError(f"--keep: {out / 'predictions.json'} was scored on other "
+                              "criteria; rerun every case without --keep")
+        old = prev["cases"]
+        res["cases"].update(old)
     for case in cases:
         f = case["fields"]
         inp = json.loads((case["inputs"] / "inputs.json").read_text())
@@ -250,6 +268,13 @@ def predict(paths, out: Path, variants, t_end: float, rerun: bool = False,
                 "wall_s": sf.attrs.get("wall_s"), "steady_time_s": sf.attrs.get("steady_time_s"),
                 "score": score(case["metrics"], case["spread"], m_swe.to_dict(), reg_dpm,
                                reg_swe, l1)}
+        if case["name"] in old:
+            crec["variants"] = {**old[case["name"]]["variants"], **crec["variants"]}
+            for name in crec["variants"]:
+                nc = cache / f"{case['name']}_{name}.nc"
+                if name not in runs and nc.is_file():
+                    sf = read_fields(nc)
+                    runs[name] = (sf.isel(time=-1) if "time" in sf["h"].dims else sf, None)
         _fig(case, runs, out / f"{case['name']}_centreline.png")
         res["cases"][case["name"]] = crec
     from granjet.atomic import atomic_open
@@ -285,7 +310,7 @@ def main(argv=None) -> int:
     try:
         res = predict([Path(p) for p in args.dpm], Path(args.out), args.variants, args.t_end,
                       args.rerun, Path(args.cache) if args.cache else None,
-                      args.cell_size_per_d)
+                      args.cell_size_per_d, keep=args.keep)
     except (ValueError, GranjetError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -18,7 +18,15 @@ import numpy as np
 
 from granjet.errors import CheckpointError, ConfigError, PhiEstimationError
 
-from .cases import DpmCase, SweCase, case_config, case_id, friction_law, partner_id
+from .cases import (
+    DpmCase,
+    SweCase,
+    case_config,
+    case_id,
+    friction_law,
+    friction_params,
+    partner_id,
+)
 from .cluster import set_threads
 from .store import SCHEMA, case_dir, clear, read_metrics, write_json
 
@@ -58,6 +66,10 @@ def _solve_swe(case: SweCase, cell_size_m: float, match=None):
 
     friction = friction_law(case.friction)
     if match is not None:
+        # the calibrated law is one of h / d: a matched case gets it made of its partner's
+        # particles (the quick preset's are twice the thesis's), as swe.from_dpm does by name
+        if case.friction == friction_params("default"):
+            friction = "closure"
         sc = swe.from_dpm(match[0], phi=match[1], cell_size_m=cell_size_m, friction=friction)
     else:
         sc = swe.jet(case.inclination_deg, case.fall_height_m, case.nozzle_diameter_m,

@@ -141,15 +141,20 @@ class PouliquenForterre:
 FrictionLaw = Coulomb | Pouliquen | PouliquenForterre
 
 
-def from_closure(path) -> Pouliquen:
+def from_closure(path, particle_diameter_m: float | None = None) -> Pouliquen:
     """The friction law calibrated from DPM chute flows (``studies/closure.py``'s
-    ``closure.json``) as the :class:`Pouliquen` law the solver runs: ``mu(h, Fr)`` and
-    ``steady_froude(h, inclination_deg)``.
+    ``closure.json``, or ``granjet thin-friction``'s file of the same form) as the
+    :class:`Pouliquen` law the solver runs: ``mu(h, Fr)`` and ``steady_froude(h,
+    inclination_deg)``.
 
     The file's ``params`` hold Weinhart et al. (2012)'s form, ``Fr = beta h / h_stop - gamma``
     with ``h_stop = A d (tan d2 - tan zeta) / (tan zeta - tan d1)``; with ``L = A d`` that is
     ``mu = tan d1 + (tan d2 - tan d1) / (1 + beta h / (L (Fr + gamma)))``, the law returned
     (its held-out predictions are docs/closure.md's "gamma fit" column).
+
+    particle_diameter_m [m]: the law of the same material made of particles of this diameter,
+    L = A d (the law is one of h / d and Fr); None: the calibration's own d (``L_m``). A DPM
+    run at another scale (the ``quick`` preset doubles d) meets its own law this way.
 
     Raises ConfigError naming the file and the key when the file is not a closure.
     """
@@ -167,10 +172,15 @@ def from_closure(path) -> Pouliquen:
         raise ConfigError(f"closure path = {str(path)!r}: law = "
                           f"{data.get('law') if isinstance(data, dict) else None!r} is not "
                           "allowed: must be 'weinhart2012' (studies/closure.py)")
+    if particle_diameter_m is not None:
+        check_range("particle_diameter_m", particle_diameter_m, 0.0, None, lo_open=True,
+                    units="m")
     try:
         q = data["params"]
+        L = (float(q["L_m"]) if particle_diameter_m is None
+             else float(q["A"]) * float(particle_diameter_m))
         return Pouliquen(delta1_deg=float(q["delta1_deg"]), delta2_deg=float(q["delta2_deg"]),
-                         beta=float(q["beta"]), L=float(q["L_m"]), gamma=float(q["gamma"]))
+                         beta=float(q["beta"]), L=L, gamma=float(q["gamma"]))
     except (KeyError, TypeError) as e:
         raise ConfigError(f"closure path = {str(path)!r} lacks params.{e}: write it "
                           "with python studies/closure.py") from e

@@ -76,11 +76,29 @@ JG2011_FRICTION = PouliquenForterre(delta1_deg=math.degrees(math.atan(0.381863))
                                     delta2_deg=math.degrees(math.atan(0.643468)),
                                     delta3_deg=math.degrees(math.atan(0.381863)) + 1.2,
                                     beta=0.136, L=0.825e-3, kappa=1e-3)
-#: Friction laws by name.
+#: The calibrated law refitted together with the basal friction of a DPM jet's thin sheet
+#: (``granjet thin-friction``; docs/swe.md), shipped as package data: a copy of
+#: reference/thin-friction/thin_friction.json (tests/swe/test_from_closure.py keeps the two
+#: equal). It departs from the calibrated law only below ~3 particle diameters.
+THIN_PATH = resources.files("swe") / "data" / "thin_friction.json"
+#: The laws calibrated on our own particles, by name: laws of h / d, made for a run's particle
+#: diameter by :func:`calibrated_friction`.
+CALIBRATED = {"closure": CLOSURE_PATH, "thin": THIN_PATH}
+#: Friction laws by name (the calibrated ones at the calibration's d = 0.6 mm).
 FRICTION_LAWS = {"illustrative": ILLUSTRATIVE_FRICTION, "jg2011": JG2011_FRICTION,
-                 "closure": from_closure(CLOSURE_PATH)}
+                 **{k: from_closure(v) for k, v in CALIBRATED.items()}}
 #: Friction used by default: the calibrated law.
 DEFAULT_FRICTION = FRICTION_LAWS["closure"]
+
+
+def calibrated_friction(name: str = "closure", particle_diameter_m: float | None = None):
+    """A law calibrated on our particles (:data:`CALIBRATED`: ``"closure"``, ``"thin"``) for
+    particles of diameter ``particle_diameter_m`` [m] (None: the calibration's own 0.6 mm):
+    its length L = A d scales with d, as the law is one of h / d and Fr."""
+    if name not in CALIBRATED:
+        raise ConfigError(f"friction = {name!r} is not allowed: must be one of "
+                          f"{sorted(CALIBRATED)}")
+    return from_closure(CALIBRATED[name], particle_diameter_m)
 
 
 def funnel_volume_flux(nozzle_diameter_m: float, solid_fraction: float = 0.6,
@@ -446,8 +464,14 @@ def from_dpm(path, *, phi: float | None = None, **jet_kw) -> JetScenario:
     speed and jet radius (:func:`read_dpm_inputs`). Keywords go to :func:`jet` (cell size,
     friction, impact model, ...) and may override any matched input; the ``"dissipative"``
     impact's ``impact_friction`` defaults to the run's species contact friction
-    (config.toml ``[species] friction``)."""
+    (config.toml ``[species] friction``). ``friction`` defaults to the calibrated law made of
+    the run's own particles (:func:`calibrated_friction` at its particle diameter); a name of
+    :data:`CALIBRATED` (``"closure"``, ``"thin"``) gives that law at the run's diameter, and a
+    law object is used as it is."""
     m = read_dpm_inputs(path, phi=phi)
+    fr = jet_kw.get("friction", "closure")
+    if isinstance(fr, str):
+        jet_kw = {**jet_kw, "friction": calibrated_friction(fr, m.particle_diameter)}
     if jet_kw.get("impact") == "dissipative" and "impact_friction" not in jet_kw:
         cfg = tomllib.loads((Path(path) / "config.toml").read_text())
         mu_c = cfg.get("species", {}).get("friction")
