@@ -160,20 +160,23 @@ def centreline_l1(dpm, swe_f, y_c: float, x_from: float, h_wet: float) -> float:
 def score(m_dpm: dict, spread: dict, m_swe: dict, reg_dpm: str, reg_swe: str,
           l1: float) -> dict:
     """Per scored metric: both values, the tolerance (max of REL_TOL |dpm| and ERR_FACTOR
-    half-widths) and pass; the regimes; the profile's L1; ``all`` passes."""
+    half-widths) and pass (None where neither model has the enclosed region: not a miss); the
+    regimes; the profile's L1; ``all`` passes."""
     rows = {}
     for k in SCORED:
         a, b = m_dpm.get(k), m_swe.get(k)
         hw = (spread.get(k) or {}).get("half_width")
         tol = None if a is None else max(REL_TOL * abs(a), ERR_FACTOR * (hw or 0.0))
-        ok = (a is not None and b is not None and abs(b - a) <= tol)
+        # neither model has the region (both regimes 'none'): nothing to compare, no miss
+        ok = (None if a is None and b is None else
+              bool(a is not None and b is not None and abs(b - a) <= tol))
         rows[k] = {"dpm": a, "dpm_half_width": hw, "swe": b, "tolerance": tol,
                    "rel_diff": (None if a in (None, 0) or b is None else (b - a) / abs(a)),
-                   "pass": bool(ok)}
+                   "pass": ok}
     rows["regime"] = {"dpm": reg_dpm, "swe": reg_swe, "pass": reg_dpm == reg_swe}
     rows["centreline_l1"] = {"value": l1, "tolerance": PROFILE_TOL,
                              "pass": bool(np.isfinite(l1) and l1 <= PROFILE_TOL)}
-    rows["all"] = all(r["pass"] for r in rows.values())
+    rows["all"] = all(r["pass"] is not False for r in rows.values())
     return rows
 
 
@@ -292,12 +295,14 @@ def print_table(res) -> None:
     for cname, c in res["cases"].items():
         for vname, v in c["variants"].items():
             s = v["score"]
-            cells = [f"{mm(s[k]['swe'])}/{mm(s[k]['dpm'])}{'*' if s[k]['pass'] else ' '}"
+            cells = [f"{mm(s[k]['swe'])}/{mm(s[k]['dpm'])}"
+                     f"{'*' if s[k]['pass'] else ' ' if s[k]['pass'] is False else 'n'}"
                      for k in SCORED]
             print(f"{cname:18s} {vname:16s} {v['regime'] + '/' + c['dpm_regime']:>18s} "
                   + " ".join(f"{x:>16s}" for x in cells)
                   + f" {s['centreline_l1']['value']:5.2f} {'yes' if s['all'] else 'no'}")
-    print("cells: shallow flow / particles [mm], * within the tolerance")
+    print("cells: shallow flow / particles [mm], * within the tolerance, n neither model has "
+          "the region")
 
 
 def main(argv=None) -> int:

@@ -530,7 +530,9 @@ def prediction_section(pred_dir=PREDICTION_DIR) -> list:
                 b = "-" if r["dpm"] is None else f"{r['dpm'] * 1e3:.{nd}f}"
                 hw = "" if r.get("dpm_half_width") is None else \
                     f" &plusmn; {r['dpm_half_width'] * 1e3:.{nd}f}"
-                cells.append(f"{a} / {b}{hw} {'&#10003;' if r['pass'] else '&#10007;'}")
+                mark = ("n/a" if r["pass"] is None else
+                        "&#10003;" if r["pass"] else "&#10007;")
+                cells.append(f"{a} / {b}{hw} {mark}")
             l1 = sc["centreline_l1"]
             cells.append(f"{l1['value']:.2f} {'&#10003;' if l1['pass'] else '&#10007;'}"
                          if l1["value"] is not None and math.isfinite(l1["value"]) else "-")

@@ -24,6 +24,12 @@ def test_score_takes_the_wider_tolerance():
     assert not score(dpm, {}, dict(dpm), "teardrop", "blunted", 0.0)["all"]
     assert not score(dpm, {}, dict(dpm, h_min_m=None), "none", "none", 0.0)["all"]
     assert not score(dpm, {}, dict(dpm), "none", "none", 0.21)["all"]
+    # neither model has an enclosed region: its metrics are not applicable, not misses
+    nothing = {k: None for k in SCORED}
+    both_none = score(nothing, {}, dict(nothing), "none", "none", 0.15)
+    assert all(both_none[k]["pass"] is None for k in SCORED) and both_none["all"]
+    assert not score(nothing, {}, dict(nothing), "none", "none", 0.25)["all"]
+    assert not score(nothing, {}, dict(dpm), "none", "blunted", 0.15)["all"]
 
 
 def test_centreline_l1_on_the_particles_cells():
