@@ -816,6 +816,71 @@ def remove_pairs(keep, new_index, rows, start, nbr_j, hist, pdelta, pf):
     return r, m
 
 
+@njit(cache=True)
+def insert_pairs(lo, hi, pos, rad, skin, box_len, periodic, nbr_start, nbr_j, hist, pf, pdelta,
+                 npairs):
+    """The Verlet-list rows of free particles just appended as rows lo..hi-1 (the list of the
+    rows before them valid): every particle within r_a + r_b + skin of a new one, found by a
+    scan of all rows (a few new particles against the whole system costs far less than a
+    rebuild), appended to the list's end, history zero. A new-new pair is kept once, in the
+    lower row. Valid until the next rebuild: a new particle starts with no displacement and
+    an old one has at most skin / 2 left, so a pair left out cannot close its skin first.
+    Returns the new pair count, or -1 when nbr_j is too short (nothing is then in use)."""
+    n = pos.shape[0]
+    lx, ly, lz = box_len[0], box_len[1], box_len[2]
+    px, py, pz = periodic[0], periodic[1], periodic[2]
+    cap = nbr_j.shape[0]
+    # candidates: the particles within reach of the new ones' bounding box (one cheap pass;
+    # the new particles of an event lie close together, e.g. in a funnel's fill region)
+    rmax = 0.0
+    for i in range(n):
+        rmax = max(rmax, rad[i])
+    reach = 2.0 * rmax + skin
+    lo_c = np.empty(3)
+    hi_c = np.empty(3)
+    for c in range(3):
+        lo_c[c] = np.inf
+        hi_c[c] = -np.inf
+    for a in range(lo, hi):
+        for c in range(3):
+            lo_c[c] = min(lo_c[c], pos[a, c])
+            hi_c[c] = max(hi_c[c], pos[a, c])
+    mid = 0.5 * (lo_c + hi_c)
+    half = 0.5 * (hi_c - lo_c) + reach
+    cand = np.empty(n, dtype=np.int64)
+    nc = 0
+    for b in range(n):
+        if (abs(_min_image(pos[b, 0] - mid[0], lx, px)) <= half[0]
+                and abs(_min_image(pos[b, 1] - mid[1], ly, py)) <= half[1]
+                and abs(_min_image(pos[b, 2] - mid[2], lz, pz)) <= half[2]):
+            cand[nc] = b
+            nc += 1
+    m = npairs
+    for a in range(lo, hi):
+        nbr_start[a] = m
+        xa, ya, za = pos[a, 0], pos[a, 1], pos[a, 2]
+        ra = rad[a] + skin
+        for q in range(nc):
+            b = cand[q]
+            if b == a or (lo <= b < a):
+                continue
+            dx = _min_image(xa - pos[b, 0], lx, px)
+            dy = _min_image(ya - pos[b, 1], ly, py)
+            dz = _min_image(za - pos[b, 2], lz, pz)
+            rc = ra + rad[b]
+            if dx * dx + dy * dy + dz * dz < rc * rc:
+                if m >= cap:
+                    return -1
+                nbr_j[m] = b
+                for c in range(3):
+                    hist[m, c] = 0.0
+                    pf[m, c] = 0.0
+                pdelta[m] = 0.0
+                m += 1
+    nbr_start[hi] = m
+    return m
+
+
 # ---------------------------------------------------------------- forces
 @njit(cache=True, inline="always")
 def _contact(dx, dy, dz, rsum, ra, rb, va, vb, wa, wb, meff, h, kn, kt, gn, gt, mu,
@@ -1005,6 +1070,10 @@ def pair_forces(nf, parts, nl, grid, law, dt, update):
                 # the tuples are passed on, not read, inside the prange loop (module docs)
                 _force_block(nf, block_start[blk], block_start[blk + 1], parts, nl, grid, law,
                              dt, update)
+    # rows inserted since the last rebuild (insert_pairs) lie after the blocks, anywhere in
+    # space: one thread, after every block
+    if block_start[m] < nf:
+        _force_block(nf, block_start[m], nf, parts, nl, grid, law, dt, update)
 
 
 @njit(cache=True, parallel=True)

@@ -334,10 +334,32 @@ class Simulation:
         self.nbr_start[rows + 1:self.n_free + 1] = self.nbr_start[rows]
         if n > self.nbr_j.shape[0] // _PAIR_SLOTS_PER_PARTICLE:
             self._grow_pairs(max(n * _PAIR_SLOTS_PER_PARTICLE, int(self.istate[K.IState.N_PAIRS])))
-        if self._grid_for(float(self.rad.max())) or kf < k:
+        regrid = self._grid_for(float(self.rad.max()))
+        if regrid or kf < k:
             self._sort_fixed()
-        self._stale = self._need_list = True
+        # free particles added to a valid list get their own rows' pairs (kernels.insert_pairs)
+        # instead of a rebuild of the whole list: a jet's funnel is topped up every few steps
+        if not (self._need_list or regrid or kf < k or rows != nf):
+            self._need_list = not self._insert_pairs(nf, nf + kf)
+        else:
+            self._need_list = True
+        self._stale = True
         return new_ids
+
+    def _insert_pairs(self, lo, hi) -> bool:
+        """The list rows of the free rows lo..hi-1 just inserted; False if it cannot be done
+        (the caller rebuilds)."""
+        for _ in range(2):
+            m = K.insert_pairs(lo, hi, self.pos, self.rad, self.skin, self.box_len,
+                               self.periodic, self.nbr_start, self.nbr_j, self.hist, self.pf,
+                               self.pdelta, int(self.istate[K.IState.N_PAIRS]))
+            if m >= 0:
+                self.istate[K.IState.N_PAIRS] = m
+                self.istate[K.IState.LIST_ROWS] = hi
+                self.fstate[K.FState.MOVED] = np.inf       # the inner list must take them
+                return True
+            self._grow_pairs(2 * self.nbr_j.shape[0])
+        return False
 
     def _insert_rows(self, add, fix, nf, kf):
         """Rows [old free, new free, old fixed, new fixed] of every row array. The arrays are

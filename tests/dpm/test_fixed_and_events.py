@@ -5,7 +5,8 @@
   pair of two fixed particles is ever listed;
 - a removal keeps the Verlet list and the contact history (no rebuild), and the forces that
   follow equal those of a fresh rebuild;
-- an insertion keeps the contact history of the particles already there;
+- an insertion keeps the contact history of the particles already there; a free insertion
+  extends the list without a rebuild and the run matches the rebuilt one to round-off;
 - insertions into spare rows and removals compacted from the first removed row give bitwise
   the trajectory of fresh arrays;
 - a short window of the thesis's own jet (preset thesis-steady) runs, and 1 and 2 threads give
@@ -170,6 +171,70 @@ def test_insertion_keeps_the_history_of_the_particles_already_there():
         np.testing.assert_allclose(after[k][0], h, rtol=1e-12, atol=0)
         assert after[k][1] == d
     assert not (set(new.tolist()) & {i for k in after for i in k})   # in the air: no contact
+
+
+def _brute_pairs(sim, reach):
+    """Id pairs (lower first) of particles closer than r_a + r_b + reach (x, y periodic),
+    leaving out fixed-fixed pairs, by brute force."""
+    pos, rad, ids, fixed = sim.positions, sim.radii, sim.particle_ids, sim.fixed
+    d = pos[:, None, :] - pos[None, :, :]
+    for ax in (0, 1):
+        length = sim.box[ax, 1] - sim.box[ax, 0]
+        d[..., ax] -= length * np.round(d[..., ax] / length)
+    close = np.linalg.norm(d, axis=2) < rad[:, None] + rad[None, :] + reach
+    close &= ~(fixed[:, None] & fixed[None, :])
+    a, b = np.nonzero(np.triu(close, 1))
+    return {tuple(sorted((int(ids[i]), int(ids[j])))) for i, j in zip(a, b)}
+
+
+def test_free_insertion_extends_the_list_without_a_rebuild():
+    """Free particles inserted into a valid list get their own rows (kernels.insert_pairs),
+    no rebuild: right after it the list holds every pair within r_a + r_b + skin of a new
+    particle and keeps the old ones; at every step up to the next rebuild every touching pair
+    is listed; and the run follows the one whose insertion rebuilt the list, to round-off."""
+    runs = {}
+    for rebuild in (False, True):
+        sim = _bed_on_base(n_free=300)
+        sim.run(steps=1500)
+        listed_before = {tuple(p) for p in sim.neighbour_pairs().tolist()}
+        # up to 8 positions in the bed that overlap nobody (the same in both runs)
+        rng = np.random.default_rng(11)
+        pos, dmax = sim.positions, 2 * sim.radii.max()
+        free_new = []
+        for c in rng.random((4000, 3)) * [0.011, 0.011, 0.008] + [0.0005, 0.0005, 0.001]:
+            if (np.all(np.linalg.norm(pos - c, axis=1) > dmax * 1.0001)
+                    and all(np.linalg.norm(c - q) > dmax * 1.0001 for q in free_new)):
+                free_new.append(c)
+            if len(free_new) == 8:
+                break
+        assert len(free_new) >= 4
+        rebuilds = sim.rebuilds
+        if rebuild:
+            sim._need_list = True                   # the reference: a full rebuild
+        ids = sim.add_particles(np.array(free_new))
+        listed = {tuple(p) for p in sim.neighbour_pairs().tolist()}
+        if not rebuild:
+            assert sim.rebuilds == rebuilds         # no rebuild for a free insertion
+            assert listed_before <= listed
+            near_new = {p for p in _brute_pairs(sim, sim.skin) if set(p) & set(ids.tolist())}
+            assert near_new <= listed
+            assert near_new                          # the test does insert beside neighbours
+            n_checked = 0
+            while sim.rebuilds == rebuilds:
+                touching = _brute_pairs(sim, 0.0)
+                assert touching <= {tuple(p) for p in sim.neighbour_pairs().tolist()}
+                sim.run(steps=1)
+                n_checked += 1
+            assert n_checked > 3
+            sim.run(steps=400 - n_checked)
+        else:
+            sim.run(steps=400)
+        runs[rebuild] = sim
+    a, b = runs[False], runs[True]
+    np.testing.assert_array_equal(a.particle_ids, b.particle_ids)
+    # the same physics; only the order of summation differs (the rows are sorted otherwise)
+    np.testing.assert_allclose(a.positions, b.positions, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(a.velocities, b.velocities, rtol=0, atol=1e-6)
 
 
 def _insert_rows_concatenate(self, add, fix, nf, kf):
