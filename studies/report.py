@@ -552,7 +552,11 @@ def prediction_section(pred_dir=PREDICTION_DIR) -> list:
              "Gray's inviscid impact, the hand-picked friction), <code>jg-calibrated</code> "
              "(inviscid impact, the friction calibrated on DPM chute flows), "
              "<code>dissipative</code> (the impact with Coulomb friction on the jet's normal "
-             "momentum, calibrated friction; docs/swe.md).</p>",
+             "momentum, calibrated friction), <code>dissipative-illustrative</code> (the same "
+             "impact, the hand-picked friction), <code>dissipative-thin</code> (the same impact, "
+             "the law refitted to the quick 26.7 deg jet's thin sheet); the calibrated laws are "
+             "made of each case's own particles (docs/swe.md sections 7-8). n/a: neither model "
+             "has an enclosed region.</p>",
              f"<table><tr>{h}</tr>{b}</table>"]
     for cname in res["cases"]:
         png = pred_dir / f"{cname}_centreline.png"
