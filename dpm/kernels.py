@@ -820,9 +820,9 @@ def remove_pairs(keep, new_index, rows, start, nbr_j, hist, pdelta, pf):
 def insert_pairs(lo, hi, pos, rad, skin, box_len, periodic, nbr_start, nbr_j, hist, pf, pdelta,
                  npairs):
     """The Verlet-list rows of free particles just appended as rows lo..hi-1 (the list of the
-    rows before them valid): every particle within r_a + r_b + skin of a new one, found by a
-    scan of all rows (a few new particles against the whole system costs far less than a
-    rebuild), appended to the list's end, history zero. A new-new pair is kept once, in the
+    rows before them valid): every particle within r_a + r_b + skin of a new one, found
+    among those within reach of the new ones' bounding box (one pass over all rows: far less
+    than a rebuild), appended to the list's end, history zero. A new-new pair is kept once, in the
     lower row. Valid until the next rebuild: a new particle starts with no displacement and
     an old one has at most skin / 2 left, so a pair left out cannot close its skin first.
     Returns the new pair count, or -1 when nbr_j is too short (nothing is then in use)."""
