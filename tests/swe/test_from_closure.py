@@ -73,18 +73,20 @@ def test_thin_law_is_the_packaged_refit():
         "swe/data/thin_friction.json differs from reference/thin-friction/: copy it over"
     assert from_closure(J.THIN_PATH) == J.FRICTION_LAWS["thin"]
     # the refit keeps A (the arrested/flowing brackets) and so the calibration's length scale
-    assert J.FRICTION_LAWS["thin"].L == pytest.approx(J.DEFAULT_FRICTION.L, rel=1e-12)
+    thin_length, closure_length = J.FRICTION_LAWS["thin"].L, J.DEFAULT_FRICTION.L
+    assert thin_length == pytest.approx(closure_length, rel=1e-12)
 
 
-def test_law_of_other_particles_scales_L_with_d(tmp_path):
+def test_law_of_other_particles_scales_its_length_with_d(tmp_path):
     """A law of h / d made for particles twice as large: L = A d doubles, and the law at
     (2 h, Fr) equals the calibration's at (h, Fr); at the calibration's own d it is unchanged."""
     p = _write(tmp_path, {"law": "weinhart2012", "params": PARAMS})
     own, big = from_closure(p), from_closure(p, particle_diameter_m=2 * PARAMS["d_m"])
-    assert big.L == pytest.approx(2 * own.L, rel=1e-12)
+    big_length, own_length = big.L, own.L
+    assert big_length == pytest.approx(2 * own_length, rel=1e-12)
     assert float(big.mu(2 * 3e-3, 0.8)) == pytest.approx(float(own.mu(3e-3, 0.8)), rel=1e-12)
-    assert from_closure(p, particle_diameter_m=PARAMS["d_m"]).L == pytest.approx(own.L,
-                                                                                  rel=1e-12)
+    same_length = from_closure(p, particle_diameter_m=PARAMS["d_m"]).L
+    assert same_length == pytest.approx(own_length, rel=1e-12)
     with pytest.raises(ConfigError, match="particle_diameter_m"):
         from_closure(p, particle_diameter_m=-1.0)
     J = importlib.import_module("swe.jet")
@@ -100,7 +102,8 @@ def test_from_dpm_gives_the_law_of_the_runs_particles():
     d = json.loads((ref / "inputs.json").read_text())["particle_diameter_m"]
     sc = swe.from_dpm(ref, cell_size_m=4e-3)
     assert sc.model.friction == J.calibrated_friction("closure", d)
-    assert sc.model.friction.L == pytest.approx(J.DEFAULT_FRICTION.L * d / 6e-4, rel=1e-12)
+    run_length = sc.model.friction.L
+    assert run_length == pytest.approx(J.DEFAULT_FRICTION.L * d / 6e-4, rel=1e-12)
     thin = swe.from_dpm(ref, cell_size_m=4e-3, friction="thin")
     assert thin.model.friction == J.calibrated_friction("thin", d)
     fixed = swe.from_dpm(ref, cell_size_m=4e-3, friction=J.DEFAULT_FRICTION)
