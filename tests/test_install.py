@@ -4,8 +4,10 @@ package data and is the shallow-flow default, and the ``granjet`` program is the
 
 The package is built once from a copy of the source files (so the checkout gets no build/ or
 egg-info), without network: ``--no-build-isolation`` with the test extras' setuptools and
-wheel, ``--no-deps`` into a venv that sees this environment's dependencies
-(``--system-site-packages``). About 15 s on a 2-core machine.
+wheel, ``--no-deps`` into a venv that sees this environment's packages through a ``.pth`` file
+(its site-packages, whether this is a venv or the base interpreter: a venv's
+``--system-site-packages`` would show the base interpreter's instead). About 15 s on a 2-core
+machine.
 """
 from __future__ import annotations
 
@@ -14,6 +16,7 @@ import re
 import shutil
 import subprocess
 import sys
+import sysconfig
 from pathlib import Path
 
 import pytest
@@ -57,9 +60,15 @@ def installed(tmp_path_factory):
         (src / rel).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(ROOT / rel, src / rel)
     venv = tmp / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip",
-                    str(venv)], check=True)
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
     py = venv / "bin" / "python"
+    # this environment's packages (numpy, numba, ..., setuptools, wheel) seen from the new
+    # venv, after its own site-packages, so the install below shadows any granjet of ours
+    inner = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()"
+                            "['purelib'])"], capture_output=True, text=True, check=True)
+    outer = {sysconfig.get_paths()[k] for k in ("purelib", "platlib")}
+    Path(inner.stdout.strip(), "outer-environment.pth").write_text(
+        "".join(f"{d}\n" for d in sorted(outer)))
     cmd = [sys.executable, "-m", "pip", "--python", str(py), "install", "--no-deps",
            "--no-build-isolation", "--no-index", "--ignore-installed", "-q", str(src)]
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp)
