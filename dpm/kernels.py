@@ -817,14 +817,15 @@ def remove_pairs(keep, new_index, rows, start, nbr_j, hist, pdelta, pf):
 
 
 @njit(cache=True)
-def insert_pairs(lo, hi, pos, rad, skin, box_len, periodic, nbr_start, nbr_j, hist, pf, pdelta,
-                 npairs):
+def insert_pairs(lo, hi, pos, rad, skin, reach, box_len, periodic, nbr_start, nbr_j, hist, pf,
+                 pdelta, npairs):
     """The Verlet-list rows of free particles just appended as rows lo..hi-1 (the list of the
     rows before them valid): every particle within r_a + r_b + skin of a new one, found
     among those within reach of the new ones' bounding box (one pass over all rows: far less
     than a rebuild), appended to the list's end, history zero. A new-new pair is kept once, in the
     lower row. Valid until the next rebuild: a new particle starts with no displacement and
     an old one has at most skin / 2 left, so a pair left out cannot close its skin first.
+    reach: the grid's interaction range 2 r_max + skin [m], the bounding box's margin.
     Returns the new pair count, or -1 when nbr_j is too short (nothing is then in use)."""
     n = pos.shape[0]
     lx, ly, lz = box_len[0], box_len[1], box_len[2]
@@ -832,10 +833,6 @@ def insert_pairs(lo, hi, pos, rad, skin, box_len, periodic, nbr_start, nbr_j, hi
     cap = nbr_j.shape[0]
     # candidates: the particles within reach of the new ones' bounding box (one cheap pass;
     # the new particles of an event lie close together, e.g. in a funnel's fill region)
-    rmax = 0.0
-    for i in range(n):
-        rmax = max(rmax, rad[i])
-    reach = 2.0 * rmax + skin
     lo_c = np.empty(3)
     hi_c = np.empty(3)
     for c in range(3):

@@ -350,7 +350,8 @@ class Simulation:
         """The list rows of the free rows lo..hi-1 just inserted; False if it cannot be done
         (the caller rebuilds)."""
         for _ in range(2):
-            m = K.insert_pairs(lo, hi, self.pos, self.rad, self.skin, self.box_len,
+            # _grid_for has just set _reach = 2 r_max + skin for these rows
+            m = K.insert_pairs(lo, hi, self.pos, self.rad, self.skin, self._reach, self.box_len,
                                self.periodic, self.nbr_start, self.nbr_j, self.hist, self.pf,
                                self.pdelta, int(self.istate[K.IState.N_PAIRS]))
             if m >= 0:

@@ -214,12 +214,19 @@ def _fig(case, runs, path):
     return save_png(fig, path)
 
 
+def _cached(nc: Path):
+    """A cached shallow-flow Fields; a solver's (with time): its steady, last state."""
+    from granjet.fields import read_fields
+    sf = read_fields(nc)
+    return sf.isel(time=-1) if "time" in sf["h"].dims else sf
+
+
 def predict(paths, out: Path, variants, t_end: float, rerun: bool = False,
             cache: Path | None = None, cell_size_per_d: float | None = None,
             keep: bool = False) -> dict:
     from compare.budget import impact_zone
     from compare.metrics import shock_metrics, wet_depth
-    from granjet.fields import read_fields, write_netcdf
+    from granjet.fields import write_netcdf
 
     table = _variants()
     unknown = [v for v in variants if v not in table]
@@ -255,9 +262,7 @@ def predict(paths, out: Path, variants, t_end: float, rerun: bool = False,
         for name in variants:
             nc = cache / f"{case['name']}_{name}.nc"
             if nc.is_file() and not rerun:
-                sf = read_fields(nc)
-                if "time" in sf["h"].dims:      # a solver's Fields: the steady (last) state
-                    sf = sf.isel(time=-1)
+                sf = _cached(nc)
             else:
                 sf, _ = run_variant(case, table[name], t_end, cell_size_per_d)
                 write_netcdf(sf, nc)
@@ -276,8 +281,7 @@ def predict(paths, out: Path, variants, t_end: float, rerun: bool = False,
             for name in crec["variants"]:
                 nc = cache / f"{case['name']}_{name}.nc"
                 if name not in runs and nc.is_file():
-                    sf = read_fields(nc)
-                    runs[name] = (sf.isel(time=-1) if "time" in sf["h"].dims else sf, None)
+                    runs[name] = (_cached(nc), None)
         _fig(case, runs, out / f"{case['name']}_centreline.png")
         res["cases"][case["name"]] = crec
     from granjet.atomic import atomic_open

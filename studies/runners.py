@@ -66,10 +66,12 @@ def _solve_swe(case: SweCase, cell_size_m: float, match=None):
 
     friction = friction_law(case.friction)
     if match is not None:
-        # the calibrated law is one of h / d: a matched case gets it made of its partner's
-        # particles (the quick preset's are twice the thesis's), as swe.from_dpm does by name
-        if case.friction == friction_params("default"):
-            friction = "closure"
+        # the calibrated laws are ones of h / d: a matched case gets its law made of its
+        # partner's particles (the quick preset's are twice the thesis's), as swe.from_dpm
+        # does for a law it is given by name
+        from swe.jet import CALIBRATED
+        friction = next((k for k in CALIBRATED if case.friction == friction_params(k)),
+                        friction)
         sc = swe.from_dpm(match[0], phi=match[1], cell_size_m=cell_size_m, friction=friction)
     else:
         sc = swe.jet(case.inclination_deg, case.fall_height_m, case.nozzle_diameter_m,

@@ -63,8 +63,8 @@ BINS_PER_D = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 5.0, 7.0, 10.0)
 def _closure_path(arg) -> Path:
     if arg is not None:
         return Path(arg)
-    from importlib import resources
-    return Path(str(resources.files("swe") / "data" / "closure.json"))
+    from swe.jet import CLOSURE_PATH
+    return Path(str(CLOSURE_PATH))
 
 
 def chute_points(closure: dict) -> np.ndarray:
@@ -111,11 +111,9 @@ def sheet_cells(ref: Path) -> dict:
 
 def law_mu(theta, hd, fr):
     """Weinhart et al.'s law in h / d: theta = (tan d1, tan d2, beta / A, gamma)."""
+    from swe.friction import pouliquen_mu
     t1, t2, b, g = theta
-    f = np.asarray(fr, float) + g
-    with np.errstate(divide="ignore", invalid="ignore"):
-        out = t1 + (t2 - t1) / (1.0 + b * np.asarray(hd, float) / f)
-    return np.where(f > 0.0, out, t1)
+    return pouliquen_mu(t1, t2, b, 1.0, g, hd, fr)     # h and L = A d in units of d
 
 
 def closure_theta(closure: dict) -> np.ndarray:
@@ -148,16 +146,21 @@ def fit(chute: np.ndarray, train: dict, theta0: np.ndarray):
 
 def held_out_chute(closure: dict, theta) -> list:
     """The calibration's held-out steady chute flows (closure.json ``validation``) predicted by
-    the law theta: steady mu(h, Fr) = tan zeta solved for Fr, u = Fr sqrt(g cos(zeta) h)."""
+    the law theta: its steady Froude number (swe.friction.Pouliquen.steady_froude, h in
+    diameters), u = Fr sqrt(g cos(zeta) h)."""
+    from swe.friction import Pouliquen
+
     d = float(closure["params"]["d_m"])
     t1, t2, b, g = theta
+    law = Pouliquen(math.degrees(math.atan(t1)), math.degrees(math.atan(t2)), beta=b, L=1.0,
+                    gamma=g)
     rows = []
     for v in closure.get("validation", []):
-        z = math.radians(v["zeta_deg"])
-        tz = math.tan(z)
-        # tan z = t1 + (t2 - t1) / (1 + b (h/d) / (Fr + g))  ->  Fr
-        fr = b * (v["h_m"] / d) * (tz - t1) / (t2 - tz) - g if t1 < tz < t2 else float("nan")
-        u = fr * math.sqrt(9.81 * math.cos(z) * v["h_m"])
+        try:
+            fr = float(law.steady_froude(v["h_m"] / d, v["zeta_deg"]))
+        except ValueError:              # no steady flow on that slope
+            fr = float("nan")
+        u = fr * math.sqrt(9.81 * math.cos(math.radians(v["zeta_deg"])) * v["h_m"])
         rows.append({"zeta_deg": v["zeta_deg"], "h_per_d": v["h_m"] / d,
                      "u_dpm_m_s": v["u_dpm_m_s"], "u_law_m_s": u,
                      "rel_error": u / v["u_dpm_m_s"] - 1.0})

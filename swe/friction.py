@@ -47,6 +47,17 @@ class Coulomb:
         return COULOMB, np.array([_tan(self.delta_deg)])
 
 
+def pouliquen_mu(tan_d1, tan_d2, beta, L, gamma, h, Fr):
+    """``tan d1 + (tan d2 - tan d1) / (1 + beta h / (L (Fr + gamma)))``, ``tan d1`` where
+    ``Fr + gamma <= 0`` (:class:`Pouliquen`'s law as plain numbers, for fits over its
+    parameters; h and L in the same units, e.g. both in particle diameters)."""
+    h, Fr = np.broadcast_arrays(np.asarray(h, float), np.asarray(Fr, float))
+    f = Fr + gamma
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = tan_d1 + (tan_d2 - tan_d1) / (1.0 + beta * h / (L * f))
+    return np.where(f > 0.0, out, tan_d1)
+
+
 @dataclass(frozen=True)
 class Pouliquen:
     """Pouliquen (1999) rough-bed law ``mu = tan d1 + (tan d2 - tan d1) / (1 + beta h / (L Fr))``,
@@ -76,12 +87,8 @@ class Pouliquen:
         check_range("Pouliquen.gamma", self.gamma, -1.0, 10.0)
 
     def mu(self, h, Fr):
-        h, Fr = np.broadcast_arrays(np.asarray(h, float), np.asarray(Fr, float))
-        t1, t2 = _tan(self.delta1_deg), _tan(self.delta2_deg)
-        f = Fr + self.gamma
-        with np.errstate(divide="ignore", invalid="ignore"):
-            out = t1 + (t2 - t1) / (1.0 + self.beta * h / (self.L * f))
-        return np.where(f > 0.0, out, t1)
+        return pouliquen_mu(_tan(self.delta1_deg), _tan(self.delta2_deg), self.beta, self.L,
+                            self.gamma, h, Fr)
 
     def steady_froude(self, h, inclination_deg):
         """Froude number of steady uniform flow of depth ``h`` [m]: ``mu(h, Fr) = tan(zeta)``."""
