@@ -1,15 +1,18 @@
 """The thesis's steady jet run by our DPM and reduced to a small folder (the committed one is
 ``reference/thesis-steady/``).
 
-    granjet thesis-reference [--run-dir runs/thesis-steady] [--out results/thesis-steady]
-                             [--average 0.5] [--restart] [--reduce-only | --interim]
+    granjet thesis-reference [--preset thesis-steady] [--run-dir runs/PRESET]
+                             [--out results/PRESET] [--average 0.5] [--restart]
+                             [--reduce-only | --interim]
     granjet thesis-reference --out reference/thesis-steady    # regenerate the committed folder
+    granjet thesis-reference --preset thesis-29deg --out reference/thesis-29deg
 
 (``python studies/thesis_reference.py`` is the same command.) The default --out is not the
 committed folder: writing over it takes naming it.
 
-1. Runs the preset (``thesis-steady`` by default) to its end in RUN_DIR, or resumes it there
-   from its last checkpoint (the run is long: docs/thesis-reference.md says what it cost); a
+1. Runs the preset (``thesis-steady`` by default; ``thesis-23deg``, ``thesis-29deg`` and
+   ``thesis-hf75`` are the thesis's parameter study, §5.8) to its end in RUN_DIR, or resumes it
+   there from its last checkpoint (the run is long: docs/thesis-reference.md says what it cost); a
    checkpoint that cannot be resumed stops with an error naming it unless --restart. Writers:
    snapshots every 0.01 s (what the coarse-graining reads), diagnostics, energies; the big
    MercuryDPM text files and ParaView files are off.
@@ -217,11 +220,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="granjet thesis-reference", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter,
                                  epilog=EXAMPLES)
-    ap.add_argument("--run-dir", type=Path, default=Path("runs/thesis-steady"),
-                    help="the DPM run directory (default %(default)s)")
-    ap.add_argument("--out", type=Path, default=Path("results/thesis-steady"),
-                    help="the reduced folder, replaced as a whole (default %(default)s; the "
-                         "committed one is reference/thesis-steady)")
+    ap.add_argument("--run-dir", type=Path, default=None,
+                    help="the DPM run directory (default runs/PRESET)")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="the reduced folder, replaced as a whole (default results/PRESET; the "
+                         "committed ones are reference/PRESET)")
     ap.add_argument("--average", type=float, default=0.5,
                     help="average over the run's last AVERAGE seconds (default %(default)s)")
     ap.add_argument("--windows", type=int, default=4,
@@ -248,6 +251,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
+    args.run_dir = args.run_dir or Path("runs") / args.preset
+    args.out = args.out or Path("results") / args.preset
     if not (math.isfinite(args.average) and args.average > 0):
         ap.error(f"--average = {args.average} is not allowed: must be > 0 s")
     try:

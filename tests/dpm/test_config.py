@@ -19,8 +19,8 @@ def test_defaults_are_the_thesis_steady_case():
     assert g[2] == pytest.approx(-9.81 * math.cos(math.radians(26.7)))
 
 
-@pytest.mark.parametrize("name", ["thesis-steady", "thesis-kinetic", "thesis-driver", "quick",
-                                  "smoke"])
+@pytest.mark.parametrize("name", ["thesis-steady", "thesis-23deg", "thesis-29deg", "thesis-hf75",
+                                  "thesis-kinetic", "thesis-driver", "quick", "smoke"])
 def test_presets_load_and_validate(name):
     assert name in C.list_presets()
     cfg = C.load_config(preset=name)
@@ -41,6 +41,21 @@ def test_thesis_presets_match_tables():
     assert (k.funnel.fall_height, k.funnel.outlet_diameter, k.funnel.n_rings) == (0.43, 0.017, 50)
     assert k.domain.x[1] - k.domain.x[0] == pytest.approx(0.60)
     assert k.domain.y[1] - k.domain.y[0] == pytest.approx(0.25)
+
+
+@pytest.mark.parametrize("name, zeta, fall", [("thesis-23deg", 23.0, 0.05),
+                                              ("thesis-29deg", 29.0, 0.05),
+                                              ("thesis-hf75", 26.7, 0.075)])
+def test_parameter_study_presets_differ_from_the_main_case_only_in_zeta_and_fall(name, zeta,
+                                                                                fall):
+    """Thesis §5.8: the main case's species, funnel and plate; the box holds the funnel."""
+    s, c = C.load_config(preset="thesis-steady"), C.load_config(preset=name)
+    assert c.domain.inclination_deg == zeta and c.funnel.fall_height == fall
+    assert c.domain.z[1] - c.funnel.fall_height == pytest.approx(s.domain.z[1]
+                                                                 - s.funnel.fall_height)
+    same = dict(domain=dataclasses.replace(c.domain, inclination_deg=26.7, z=s.domain.z),
+                funnel=dataclasses.replace(c.funnel, fall_height=0.05))
+    assert dataclasses.replace(c, **same) == s
 
 
 def test_file_and_overrides_layer_on_preset(tmp_path):
