@@ -22,6 +22,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 REFERENCE_DIR = ROOT / "reference" / "thesis-steady"
 """Where the lead's thesis-scale DPM run lives (relative to the repository root)."""
+REFERENCE_ROOT = ROOT / "reference"
+"""Where every thesis-scale DPM reduction lives: ``reference/thesis-*/``."""
 
 THESIS = {"inflow_particles_per_s": 95_500, "phi": 0.516, "stagnation_x_m": 0.03,
           "length_m": 0.03, "max_width_m": 0.036, "h_min_m": 0.86e-3, "lowest_x_m": 0.0595,
@@ -29,6 +31,25 @@ THESIS = {"inflow_particles_per_s": 95_500, "phi": 0.516, "stagnation_x_m": 0.03
 """Fransen (2012) steady case: inflow 95,500 particles/s, phi 0.516, stagnation x = 0.03 m,
 length 0.03 m, width 0.036 m, min depth 0.86 mm at x = 0.0595 m, mean depth 1.95 mm inside and
 3.52 mm in the steady box, jump strength 200 mm/m."""
+
+THESIS_STUDY = {
+    (26.7, 0.05): dict(THESIS, regime="blunted"),
+    (23.0, 0.05): {"regime": "blunted", "phi": 0.516, "length_m": 0.01, "h_min_m": 1.42e-3,
+                   "max_width_m": 0.027},
+    (29.0, 0.05): {"regime": "blunted", "phi": 0.461, "length_m": 0.05, "h_min_m": 0.68e-3,
+                   "max_width_m": 0.045},
+    (26.7, 0.075): {"regime": "blunted", "phi": 0.50, "length_m": 0.06, "lowest_x_m": 0.091},
+}
+"""The thesis's DPM parameter study by (zeta [deg], H_f [m]) (Fransen 2012, §5.7-5.8): every
+steady case blunted; lengths, minimum depths, widths (0.027 m at 23 deg up to 0.045 m at 29),
+typical volume fractions, and at H_f = 75 mm the lowest point at x = 0.091 m."""
+
+STUDY_ROWS = (("length_m", "length [mm]", 1e3, "{:.1f}"),
+              ("max_width_m", "max width [mm]", 1e3, "{:.1f}"),
+              ("h_min_m", "min depth [mm]", 1e3, "{:.2f}"),
+              ("lowest_x_m", "lowest point x [mm]", 1e3, "{:.1f}"),
+              ("h_mean_box_m", "steady-box depth [mm]", 1e3, "{:.2f}"),
+              ("phi", "phi", 1.0, "{:.3f}"))
 
 ROWS = (("inflow_particles_per_s", "inflow [particles/s]", 1.0, "{:.0f}"),
         ("phi", "typical volume fraction phi", 1.0, "{:.3f}"),
@@ -44,12 +65,30 @@ ROWS = (("inflow_particles_per_s", "inflow [particles/s]", 1.0, "{:.0f}"),
         ("jump_gradient", "jump strength max |dh/dy| (grid dependent) [mm/m]", 1e3, "{:.0f}"))
 
 
+def thesis_references(root=REFERENCE_ROOT) -> list[dict]:
+    """The thesis-scale DPM reductions (``thesis-*`` folders of ``root`` holding fields.nc and
+    config.toml), by (zeta, H_f): name, dir, inclination_deg, fall_height_m,
+    particle_diameter_m, read from each folder's config.toml (light: no model import)."""
+    import tomllib
+
+    out = []
+    for p in sorted(Path(root).glob("thesis-*")):
+        if not ((p / "fields.nc").is_file() and (p / "config.toml").is_file()):
+            continue
+        cfg = tomllib.loads((p / "config.toml").read_text())
+        out.append({"name": p.name, "dir": p,
+                    "inclination_deg": float(cfg["domain"]["inclination_deg"]),
+                    "fall_height_m": float(cfg["funnel"]["fall_height"]),
+                    "particle_diameter_m": float(cfg["species"]["diameter"])})
+    return sorted(out, key=lambda r: (r["fall_height_m"], r["inclination_deg"], r["name"]))
+
+
 def load_reference(path=REFERENCE_DIR) -> dict | None:
     """The reference DPM case measured with compare.metrics, or None when it is missing:
     ``{"metrics": ShockMetrics dict, "errors": spread or None, "extra": metrics.json}``."""
     import xarray as xr
 
-    from compare.metrics import shock_metrics, spread
+    from compare.metrics import regime, shock_metrics, spread
 
     path = Path(path)
     if not (path / "fields.nc").is_file():
@@ -63,6 +102,7 @@ def load_reference(path=REFERENCE_DIR) -> dict | None:
     if (path / "run.json").is_file():
         run = json.loads((path / "run.json").read_text())
     m = shock_metrics(ds)[0]
+    reg = regime(ds, m)
     errors = None
     if "time" in ds["h"].dims and ds.sizes["time"] >= 2:
         wins = [shock_metrics(ds.isel(time=k))[0] for k in range(ds.sizes["time"])]
@@ -70,7 +110,72 @@ def load_reference(path=REFERENCE_DIR) -> dict | None:
     elif extra.get("spread"):
         errors = extra["spread"]     # the windows' spread as compare's CLI measured it
     return {"metrics": m.to_dict(), "errors": errors, "extra": extra, "run": run,
-            "dir": str(path)}
+            "dir": str(path), "regime": reg["regime"]}
+
+
+def matched_swe(recs, reference_dir):
+    """The sweep's ``swe_thesis`` record matched to ``reference_dir`` (by folder name, so a
+    results folder read from another clone still finds it), or None. A record that does not
+    say what it was matched to is taken as the thesis-steady one (older results)."""
+    name = Path(reference_dir).name
+    for r in recs:
+        if r.get("series") != "swe_thesis":
+            continue
+        run_dir = (r.get("matched_to") or {}).get("run_dir")
+        if (Path(run_dir).name == name if run_dir else name == REFERENCE_DIR.name):
+            return r
+    return None
+
+
+def _ref_label(ref) -> str:
+    return (f"{html.escape(ref['name'])} (zeta = {ref['inclination_deg']:g} deg, "
+            f"H_f = {ref['fall_height_m'] * 1e3:g} mm)")
+
+
+def study_table(recs, refs) -> str:
+    """Every thesis-scale DPM reference beside its matched shallow flow and the thesis's own
+    numbers (HTML): regime, then each STUDY_ROWS metric as DPM (95 % interval) / shallow
+    flow / thesis, with the significance verdict of compare.metrics.significant."""
+    from compare.metrics import significant
+
+    head = ["case", "run", "regime: DPM / shallow flow / thesis"] + [
+        f"{label}: DPM / shallow flow / thesis" for _, label, _, _ in STUDY_ROWS]
+    rows = []
+    for ref in refs:
+        dpm = load_reference(ref["dir"])
+        swe = matched_swe(recs, ref["dir"])
+        th = THESIS_STUDY.get((round(ref["inclination_deg"], 3),
+                               round(ref["fall_height_m"], 5)), {})
+        run = dpm["run"]
+        state = (f"{run.get('simulated_s', float('nan')):.2f} s"
+                 + ("" if run.get("complete") else ", <b>interim</b>")
+                 + (f", {run['wall_s']:.0f} s wall on {run.get('threads')} threads"
+                    if run.get("wall_s") is not None else ""))
+        cells = [_ref_label(ref), state,
+                 f"{dpm['regime']} / {swe['regime'] if swe else '-'} / {th.get('regime', '-')}"]
+        for key, _, scale, fmt in STUDY_ROWS:
+            dt, dv = _cell(dpm, key, scale, fmt)
+            st, sv = _cell(swe, key, scale, fmt)
+            t = th.get(key)
+            sig = significant(dv, sv)
+            mark = {True: " <b>*</b>", False: "", None: ""}[sig]
+            cells.append(f"{dt} / {st} / {'-' if t is None else fmt.format(t * scale)}{mark}")
+        rows.append(cells)
+    h = "".join(f"<th>{html.escape(c)}</th>" for c in head)
+    b = "".join("<tr>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>" for r in rows)
+    return f"<table><tr>{h}</tr>{b}</table>"
+
+
+def study_records(refs) -> list[dict]:
+    """The thesis-scale DPM references as phase-diagram records (series ``dpm_thesis``)."""
+    out = []
+    for ref in refs:
+        rec = load_reference(ref["dir"])
+        out.append({"series": "dpm_thesis", "inclination_deg": ref["inclination_deg"],
+                    "fall_height_m": ref["fall_height_m"], "regime": rec["regime"],
+                    "metrics": rec["metrics"], "case_id": ref["name"],
+                    "particle_diameter_m": ref["particle_diameter_m"]})
+    return out
 
 
 def _cell(rec, key, scale, fmt):
@@ -113,7 +218,7 @@ def table(dpm_rec, swe_rec) -> str:
 def section(recs, reference_dir=REFERENCE_DIR) -> str:
     """The report's first section (HTML)."""
     ref = load_reference(reference_dir)
-    swe = next((r for r in recs if r.get("series") == "swe_thesis"), None)
+    swe = matched_swe(recs, reference_dir)
     notes = []
     if ref is None:
         notes.append(f"The thesis-scale DPM reference <code>{html.escape(str(reference_dir))}"
@@ -134,6 +239,17 @@ def section(recs, reference_dir=REFERENCE_DIR) -> str:
                 "flow, |m(dx) - m(2 dx)| (grid convergence). A difference is significant only "
                 "beyond both. The jump strength max |dh/dy| scales with the number of cells "
                 "across the shock and is shown only beside the thesis's 200 mm/m.")
-    return ("<h2>Headline: the thesis's steady case (zeta = 26.7 deg, H_f = 50 mm, "
-            "D = 15 mm)</h2>" + "".join(f"<p><b>{n}</b></p>" for n in notes)
-            + table(ref, swe) + f"<p class=note>{err_note}</p>")
+    out = ("<h2>Headline: the thesis's steady case (zeta = 26.7 deg, H_f = 50 mm, "
+           "D = 15 mm)</h2>" + "".join(f"<p><b>{n}</b></p>" for n in notes)
+           + table(ref, swe) + f"<p class=note>{err_note}</p>")
+    refs = thesis_references(Path(reference_dir).parent)
+    if refs:
+        out += ("<h3>The thesis's parameter study at the thesis's scale (d = 0.6 mm)</h3>"
+                + study_table(recs, refs)
+                + "<p class=note>Each committed <code>reference/thesis-*</code> DPM run, measured "
+                "with compare.metrics, beside the shallow flow matched to its own jet "
+                "(<code>swe_thesis</code>) and the thesis's numbers (Fransen 2012, §5.7-5.8). "
+                "DPM: mean (95 % interval over independent windows). *: the two models differ "
+                "beyond both uncertainties. The DPM cases of the sweep itself run at the "
+                "<code>quick</code> scale (d doubled), a different scale.</p>")
+    return out

@@ -44,7 +44,7 @@ from pathlib import Path
 from granjet.errors import ConfigError
 from studies import cases as C
 from studies import store as S
-from studies.headline import REFERENCE_DIR
+from studies.headline import REFERENCE_DIR, thesis_references
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -106,11 +106,13 @@ def make_study(preset: str = "default", *, zetas=None, hfs=None, dpm_points=None
                        + ("run.threads=1",))
         out.append(dc)
         out.append(C.companion_swe(dc, t_end=te, friction=friction))
-    if preset == "default" and (REFERENCE_DIR / "fields.nc").is_file():
-        # the headline: shallow flow with the thesis-steady reference's own jet
-        out.append(C.SweCase(26.7, 0.05, cell_size_m=1e-3, t_end=te, series="swe_thesis",
-                             convergence=True, matched_to=str(REFERENCE_DIR),
-                             friction=friction))
+    if preset == "default":
+        # the headline and the thesis-scale column: shallow flow with each committed
+        # thesis-scale DPM reference's own jet (thesis-steady first)
+        for ref in sorted(thesis_references(), key=lambda r: r["dir"] != REFERENCE_DIR):
+            out.append(C.SweCase(ref["inclination_deg"], ref["fall_height_m"], cell_size_m=1e-3,
+                                 t_end=te, series="swe_thesis", convergence=True,
+                                 matched_to=str(ref["dir"]), friction=friction))
     for D in Ds:
         for z in zs:
             for hf in hs:

@@ -48,16 +48,13 @@ from studies import store as S  # noqa: E402
 REGIME_COLOURS = {"none": "#bdbdbd", "blunted": "#2c7fb8", "teardrop": "#d95f0e"}
 SERIES_TITLES = {"swe": "shallow flow (long plate)", "dpm": "DPM",
                  "swe_dpm_plate": "shallow flow on the DPM plate",
-                 "swe_thesis": "shallow flow, thesis-steady inputs"}
+                 "swe_thesis": "shallow flow matched to the thesis-scale DPM",
+                 "dpm_thesis": "DPM, thesis scale (reference/thesis-*)"}
+PANEL_ORDER = ("swe", "dpm_thesis", "swe_thesis", "dpm", "swe_dpm_plate")
 
 # Reference values, docs/design.md section 2 (thesis steady case, w = 2.5 mm, phi = 0.516;
 # Johnson & Gray 2011 experiments). Lengths m, depths m, jump strength m/m.
-THESIS_DPM = {
-    (26.7, 0.05): dict(headline.THESIS),
-    (23.0, 0.05): {"length_m": 0.01, "h_min_m": 1.42e-3},
-    (29.0, 0.05): {"length_m": 0.05, "h_min_m": 0.68e-3},
-    (26.7, 0.075): {"length_m": 0.06},
-}
+THESIS_DPM = headline.THESIS_STUDY
 JOHNSON_GRAY = {"teardrop length at 26.7 deg": "0.26 m", "blunted length": "0.04-0.10 m",
                 "width": "0.06 m", "depth inside": "~1 mm", "depth outside": "~14 mm",
                 "flux (5.9)": "Q = 0.29 pi rho sqrt(g) D^(5/2) / m"}
@@ -119,11 +116,23 @@ def _save(fig, path: Path, dpi=72) -> Path:
     return save_png(fig, path, dpi)
 
 
+def _panel_title(series, rs) -> str:
+    """A panel's title; DPM panels name their particle diameter, so that the quick scale (d
+    doubled) is not read as the thesis's."""
+    title = SERIES_TITLES.get(series, series)
+    ds = sorted({float(r["particle_diameter_m"]) for r in rs if r.get("particle_diameter_m")})
+    if series.startswith("dpm") and ds:
+        scale = "thesis scale" if series == "dpm_thesis" else "not the thesis's scale"
+        title = (f"{'DPM' if series == 'dpm' else title}\n"
+                 f"d = {', '.join(f'{d * 1e3:g}' for d in ds)} mm ({scale})")
+    return title
+
+
 def phase_diagram(recs, path: Path, failed=()) -> Path:
     """Regime in (zeta, H_f) per series; cells coloured by regime, labelled with the length;
     failed cases (``error.json``) marked with a cross."""
     recs = list(recs) + [dict(r, regime="failed") for r in failed]
-    series = [s for s in ("swe", "dpm", "swe_dpm_plate") if any(r["series"] == s for r in recs)]
+    series = [s for s in PANEL_ORDER if any(r["series"] == s for r in recs)]
     series += sorted({r["series"] for r in recs} - set(series))
     n = max(1, len(series))
     fig, axes = plt.subplots(1, n, figsize=(5.2 * n, 4.6), squeeze=False,
@@ -156,7 +165,7 @@ def phase_diagram(recs, path: Path, failed=()) -> Path:
         ax.set_yticks(range(len(hs)), [f"{h * 1e3:g}" for h in hs])
         ax.set_xlabel("inclination zeta [deg]")
         ax.set_ylabel("fall height H_f [mm]")
-        ax.set_title(SERIES_TITLES.get(s, s))
+        ax.set_title(_panel_title(s, rs), fontsize=9)
     handles = [plt.Rectangle((0, 0), 1, 1, color=REGIME_COLOURS[k]) for k in REGIMES]
     fig.legend(handles, ["no enclosed region (N)", "blunted (B)", "teardrop (T)"],
                loc="outside lower center", ncol=3)
@@ -320,7 +329,8 @@ def comparison_table(point, by_series) -> str:
         sig = significant(vals.get("dpm"), vals.get("swe_dpm_plate"))
         row.append({True: "significant", False: "no", None: "-"}[sig])
         tv = th.get(key)
-        row.append("-" if tv is None else _num(tv * (scale or 1), "{:.3g}"))
+        row.append("-" if tv is None else tv if isinstance(tv, str)
+                   else _num(tv * (scale or 1), "{:.3g}"))
         row.append(JG_COLUMN.get("shape" if key == "regime" else key, "-"))
         rows.append(row)
     return _table(["quantity"] + [t for _, t in cols] + [
@@ -366,9 +376,11 @@ REGIME_NOTE = ("<p class=note>Regime rule (<code>compare.metrics.regime</code>):
                "lowest point on the centreline (thesis 5.7.1).</p>")
 
 
-def _phase_section(recs, failed, out) -> list:
+def _phase_section(recs, failed, out, reference_root=headline.REFERENCE_ROOT) -> list:
+    thesis = headline.study_records(headline.thesis_references(reference_root))
     parts = ["<h2>Phase diagram</h2>"
-             + _img(phase_diagram(recs, out / "phase_diagram.png", failed), "phase diagram")
+             + _img(phase_diagram(thesis + list(recs), out / "phase_diagram.png", failed),
+                    "phase diagram")
              + REGIME_NOTE]
     if failed:
         parts.append("<p><b>Failed cases</b> (marked 'failed' above; rerun the sweep to retry "
@@ -589,7 +601,8 @@ def build_report(results_dir, out_dir=None, reference_dir=None) -> Path:
              f"</code>; built {html.escape(time.strftime('%F %T'))}.</p>",
              headline.section(recs, reference_dir or headline.REFERENCE_DIR)]
     parts += prediction_section()
-    parts += _phase_section(recs, load_failures(results_dir), out)
+    parts += _phase_section(recs, load_failures(results_dir), out,
+                            Path(reference_dir or headline.REFERENCE_DIR).parent)
     parts += _metrics_section(by_point)
     parts += _side_by_side_section(by_point, out)
     parts += _cases_section(recs)

@@ -75,3 +75,52 @@ def test_headline_takes_the_error_bars_from_metrics_json_without_window_fields(t
     rec = headline.load_reference(ref)
     assert rec["errors"] == sp
     assert "&plusmn; 2.0" in headline.table(rec, None)
+
+
+def _config(ref, zeta, fall):
+    (ref / "config.toml").write_text(f"[species]\ndiameter = 0.0006\n[domain]\ninclination_deg = "
+                                     f"{zeta}\n[funnel]\nfall_height = {fall}\n")
+
+
+def test_every_thesis_scale_reference_meets_its_own_matched_shallow_flow(tmp_path):
+    steady, _ = _reference(tmp_path)
+    _config(steady, 26.7, 0.05)
+    other = tmp_path / "thesis-29deg"
+    other.mkdir()
+    for name in ("fields.nc", "metrics.json"):
+        (other / name).write_bytes((steady / name).read_bytes())
+    _config(other, 29.0, 0.05)
+    (tmp_path / "thesis-none").mkdir()          # no fields.nc: not a reference
+    refs = headline.thesis_references(tmp_path)
+    assert [r["name"] for r in refs] == ["thesis-steady", "thesis-29deg"]
+    assert (refs[1]["inclination_deg"], refs[1]["fall_height_m"]) == (29.0, 0.05)
+    base = headline.load_reference(steady)
+    assert base["regime"] in ("blunted", "teardrop")
+    # two matched records; each reference must find its own, not the first of the series
+    recs = [{"series": "swe_thesis", "regime": "none", "matched_to": {"run_dir": str(d)},
+             "metrics": dict(base["metrics"], length_m=L)}
+            for d, L in ((other, 0.123), (steady, 0.0456))]
+    assert headline.matched_swe(recs, steady)["metrics"]["length_m"] == 0.0456
+    assert headline.matched_swe(recs, other)["metrics"]["length_m"] == 0.123
+    assert headline.matched_swe(recs, tmp_path / "thesis-23deg") is None
+    table = headline.study_table(recs, refs)
+    rows = table.split("<tr>")[2:]
+    assert "thesis-steady" in rows[0] and "45.6" in rows[0] and "123.0" not in rows[0]
+    assert "thesis-29deg" in rows[1] and "123.0" in rows[1]
+    # the thesis's own numbers for 29 deg: length 50 mm, width 45 mm, min depth 0.68 mm
+    assert "/ 50.0" in rows[1] and "/ 45.0" in rows[1] and "/ 0.68" in rows[1]
+    text = headline.section(recs, steady)
+    assert "parameter study at the thesis's scale" in text and "thesis-29deg" in text
+    pts = headline.study_records(refs)
+    assert {r["series"] for r in pts} == {"dpm_thesis"}
+    assert [(r["inclination_deg"], r["regime"]) for r in pts] == [(26.7, base["regime"]),
+                                                                 (29.0, base["regime"])]
+
+
+def test_the_phase_diagram_names_each_dpm_panels_scale():
+    from studies.report import _panel_title
+    quick = [{"particle_diameter_m": 1.2e-3}]
+    assert "d = 1.2 mm (not the thesis's scale)" in _panel_title("dpm", quick)
+    assert "d = 0.6 mm (thesis scale)" in _panel_title("dpm_thesis",
+                                                       [{"particle_diameter_m": 6e-4}])
+    assert _panel_title("swe", quick) == "shallow flow (long plate)"
