@@ -35,6 +35,8 @@ CONFIG = "config.toml"
 DIAGNOSTICS = "diagnostics.csv"
 SUMMARY = "summary.json"
 INPUTS = "inputs.json"
+RUN_LOG = "run_log.jsonl"
+"""One JSON line per start and resume: simulated time, commit, date, threads."""
 
 
 def _every(interval: float, event_dt: float) -> int:
@@ -78,7 +80,7 @@ class JetRun:
         out.mkdir(parents=True, exist_ok=True)
         # a replaced run must not leave files that readers would mistake for this one's
         stale = [out / CHECKPOINT, out / SUMMARY, out / "particles.pvd", out / "top_view.png",
-                 out / f"{cfg.output.name}.restart"]
+                 out / f"{cfg.output.name}.restart", out / RUN_LOG]
         stale += (list((out / "snapshots").glob("snap_*.npz"))
                   + list((out / "vtk").glob("particles_*.vtu")))
         for p in stale:
@@ -96,6 +98,7 @@ class JetRun:
             p.write_text(dio.mercury.ENE_HEADER if k == "ene" else "")
         run._outputs(force=True)      # the initial state
         run.checkpoint(final=True)
+        run._log("start")
         return run
 
     @classmethod
@@ -134,6 +137,7 @@ class JetRun:
                                  "run directory damaged")
             with open(p, "r+b") as f:
                 f.truncate(size)
+        run._log("resume")
         return run
 
     # ------------------------------------------------------------------ writers
@@ -209,6 +213,19 @@ class JetRun:
         vals = (row.get(c, math.nan) for c in cols)
         self._append("diagnostics", ",".join(repr(v) if isinstance(v, float) else str(v)
                                              for v in vals) + "\n")
+
+    def _log(self, event: str) -> None:
+        """Append this start or resume to RUN_LOG: a long run may span several versions of
+        the code, and its summary alone names none."""
+        from granjet.provenance import commit
+
+        entry = {"event": event, "sim_time_s": float(self.sim.time), "commit": commit(),
+                 "date": _time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                 "threads": int(self.sim.threads or numba.config.NUMBA_NUM_THREADS)}
+        with open(self.dir / RUN_LOG, "a") as f:
+            f.write(json.dumps(entry) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
 
     # ------------------------------------------------------------------ checkpoint
     def _sync_files(self) -> None:
@@ -323,6 +340,14 @@ def run_jet(cfg: C.JetConfig, out_dir, progress: bool = True, overwrite: bool = 
         return r.run(progress=progress)
     finally:
         r.close()
+
+
+def read_run_log(run_dir) -> list[dict]:
+    """The entries of a run directory's RUN_LOG (empty for a run that predates it)."""
+    p = Path(run_dir) / RUN_LOG
+    if not p.is_file():
+        return []
+    return [json.loads(ln) for ln in p.read_text().splitlines() if ln.strip()]
 
 
 def resume_jet(out_dir, progress: bool = True, duration: float | None = None) -> dict:

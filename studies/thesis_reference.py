@@ -37,7 +37,6 @@ import argparse
 import json
 import math
 import shutil
-import subprocess
 import sys
 import zipfile
 from pathlib import Path
@@ -46,19 +45,12 @@ import numpy as np
 
 from granjet.atomic import atomic_open
 from granjet.errors import CheckpointError, ConfigError, GranjetError
+from granjet.provenance import commit as _commit
 
 WRITERS = ["output.data_interval=0", "output.fstat_interval=0", "output.vtk_interval=0",
            "output.ene_interval=0.01", "output.snapshot_interval=0.01"]
 MAX_BYTES = 5 * 1024 * 1024
 DIAG_STRIDE = 5
-
-
-def _commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                              cwd=Path(__file__).resolve().parent, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def run_config(preset: str, overrides: list[str]):
@@ -132,7 +124,7 @@ def reduce_run(run_dir: Path, out: Path, average: float, windows: int = 4,
     """Coarse-grain and measure the run's last `average` seconds into the folder `out`
     (with `interim`, the seconds before the last checkpoint of a run not yet finished)."""
     from compare.cli import main as compare_main
-    from dpm.runner import CONFIG, DIAGNOSTICS, INPUTS, SUMMARY, read_diagnostics
+    from dpm.runner import CONFIG, DIAGNOSTICS, INPUTS, SUMMARY, read_diagnostics, read_run_log
     from granjet.fields import read_fields
 
     summary_path = run_dir / SUMMARY
@@ -184,6 +176,9 @@ def reduce_run(run_dir: Path, out: Path, average: float, windows: int = 4,
                counters=summary["counters"],
                particle_steps_per_s=summary["particle_steps_per_s"],
                free_particle_steps_per_s=summary["free_particle_steps_per_s"])
+    log = [e for e in read_run_log(run_dir) if e["sim_time_s"] <= t_end + 1e-12]
+    if log:   # the code each start and resume ran (run.json's commit is this reduction's)
+        run["run_log"] = log
     with atomic_open(work / "run.json") as f:
         json.dump(run, f, indent=1)
     for name in (CONFIG, INPUTS):
@@ -248,11 +243,17 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def main(argv=None) -> int:
-    ap = build_parser()
-    args = ap.parse_args(argv)
+def with_defaults(args):
+    """The parsed arguments with --run-dir and --out defaulted from --preset: runs/PRESET and
+    results/PRESET (never the committed reference/ folder)."""
     args.run_dir = args.run_dir or Path("runs") / args.preset
     args.out = args.out or Path("results") / args.preset
+    return args
+
+
+def main(argv=None) -> int:
+    ap = build_parser()
+    args = with_defaults(ap.parse_args(argv))
     if not (math.isfinite(args.average) and args.average > 0):
         ap.error(f"--average = {args.average} is not allowed: must be > 0 s")
     try:

@@ -120,9 +120,12 @@ def test_no_default_writes_into_a_committed_folder(tree):
 
 
 def test_thesis_reference_interim_default_is_not_the_committed_reference(tree):
+    from studies.thesis_reference import with_defaults
     p = tree[("thesis-reference",)]
-    a = p.parse_args(["--interim"])
+    a = with_defaults(p.parse_args(["--interim"]))
     assert a.out.resolve() != (ROOT / "reference" / "thesis-steady").resolve()
+    a = with_defaults(p.parse_args(["--preset", "thesis-29deg"]))
+    assert (a.run_dir, a.out) == (Path("runs/thesis-29deg"), Path("results/thesis-29deg"))
 
 
 def test_budget_is_registered_where_its_module_exists():

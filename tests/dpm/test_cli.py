@@ -15,6 +15,7 @@ import pytest
 from dpm import cli
 from dpm import config as C
 from dpm import io as dio
+from dpm.runner import RUN_LOG, read_run_log
 
 # the solver's profiling arrays (phase timers, tick calibration) hold wall-clock seconds
 WALL_CLOCK_KEYS = {"sim.a__timers", "sim.a__cal", "sim.a__refresh_s"}
@@ -81,10 +82,11 @@ def _events(ckpt: Path) -> int:
 
 
 def _tree(run_dir: Path) -> dict:
-    """Every file of a run directory except the wall-clock summary, as bytes."""
+    """Every file of a run directory except the wall-clock summary and the log of starts and
+    resumes (dates; the resumed run has one more entry), as bytes."""
     return {p.relative_to(run_dir).as_posix(): p.read_bytes()
             for p in sorted(run_dir.rglob("*"))
-            if p.is_file() and p.name not in ("summary.json", "checkpoint.npz")}
+            if p.is_file() and p.name not in ("summary.json", "checkpoint.npz", RUN_LOG)}
 
 
 def test_sigkill_and_resume_is_bitwise_identical(tmp_path):
@@ -122,6 +124,8 @@ def test_sigkill_and_resume_is_bitwise_identical(tmp_path):
     assert sorted(a) == sorted(b)
     different = [k for k in a if a[k] != b[k]]
     assert different == [], different            # every output file, byte for byte
+    assert [e["event"] for e in read_run_log(cut)] == ["start", "resume"]
+    assert [e["event"] for e in read_run_log(ref)] == ["start"]
     # the final checkpoint: the solver's and the scenario's state, bitwise; only the wall-clock
     # bookkeeping (phase timers, wall seconds) may differ
     with np.load(ref / "checkpoint.npz") as za, np.load(cut / "checkpoint.npz") as zb:

@@ -27,6 +27,10 @@ def test_smoke_reference_folder(tmp_path):
     assert r["simulated_s"] == pytest.approx(0.16, abs=1e-4)
     assert r["peak_particles"] == r["peak_free_particles"] + r["fixed_particles"]
     assert "--preset smoke" in r["command"]
+    # which code ran it: one start at t = 0, with the commit the reduction also names
+    [start] = r["run_log"]
+    assert start["event"] == "start" and start["sim_time_s"] == 0.0
+    assert start["commit"].split("-")[0] == r["commit"].split("-")[0] and start["threads"] >= 1
     # the run is kept: a second call only reduces again, replacing the folder as a whole
     (out / "stale.txt").write_text("x")
     assert R.main(args + ["--reduce-only"]) == 0
@@ -48,6 +52,12 @@ def test_smoke_reference_folder(tmp_path):
     assert max(times) <= r["simulated_s"] + 1e-12            # nothing past the checkpoint
     # the live run is not touched (resuming would have truncated its files)
     assert {p.name: p.stat().st_size for p in run.iterdir() if p.is_file()} == before
+    # a resume is logged at its checkpoint's time
+    from dpm.runner import JetRun, read_run_log
+    JetRun.resume(run).close()
+    log = read_run_log(run)
+    assert [e["event"] for e in log] == ["start", "resume"]
+    assert log[1]["sim_time_s"] == pytest.approx(0.16, abs=1e-4)
 
 
 def test_reduce_only_without_a_finished_run_is_a_clear_error(tmp_path, capsys):
