@@ -32,7 +32,7 @@ import numpy as np
 
 from dpm.io import list_snapshots
 from granjet.errors import ConfigError, GranjetError, PhiEstimationError
-from granjet.fields import read_fields, write_netcdf
+from granjet.fields import read_fields, single_precision, write_netcdf
 
 from .coarse_grain import (
     CGGrid,
@@ -160,9 +160,12 @@ def run(args) -> dict:
     f = res.fields
     f.attrs["engine"] = str(snaps[-1].get("engine", "granjet"))   # which code made the run
     res.per_time.attrs["engine"] = f.attrs["engine"]
-    write_netcdf(f, out / "dpm_fields.nc")
+    if args.single:     # measure what the single-precision file will give back
+        f = single_precision(f)
+        res.windows = [single_precision(w) for w in res.windows]
+    write_netcdf(f, out / "dpm_fields.nc", single=args.single)
     if args.per_time:
-        write_netcdf(res.per_time, out / "dpm_per_time.nc")
+        write_netcdf(res.per_time, out / "dpm_per_time.nc", single=args.single)
     m_dpm, s_dpm = shock_metrics(f)
     stag = (m_dpm.stagnation_x_m, m_dpm.stagnation_y_m)
     wins = [shock_metrics(w, stagnation=None)[0] for w in res.windows] if len(res.windows) > 1 \
@@ -228,6 +231,10 @@ def build_parser() -> argparse.ArgumentParser:
                          "diameter above it; default 2.0)")
     ap.add_argument("--windows", type=int, default=4,
                     help="independent time windows for the DPM metrics' error bars (default 4)")
+    ap.add_argument("--single", action="store_true",
+                    help="store the fields in single precision (float32: 7 digits, far below "
+                         "the coarse-graining's noise; half the bytes) and measure the rounded "
+                         "values, so the metrics are what the file gives (default: float64)")
     ap.add_argument("--per-time", action="store_true",
                     help="also write dpm_per_time.nc (default: off)")
     ap.add_argument("--particle-density", type=float,

@@ -154,11 +154,25 @@ def validate_fields(ds: xr.Dataset) -> xr.Dataset:
     return ds
 
 
-def write_netcdf(ds: xr.Dataset, path) -> Path:
+def single_precision(ds: xr.Dataset) -> xr.Dataset:
+    """``ds`` with its float64 data variables rounded to float32 and held as float64 again:
+    the values a single-precision file (``write_netcdf(..., single=True)``) gives back, so
+    that what is measured on them is what a reader of the file measures."""
+    out = ds.copy(deep=False)
+    for v in out.data_vars:
+        if out[v].dtype == np.float64:
+            out[v] = out[v].astype(np.float32).astype(np.float64)
+    return out
+
+
+def write_netcdf(ds: xr.Dataset, path, single: bool = False) -> Path:
     """Write ``ds`` to ``path`` (h5netcdf engine) atomically: a temporary file beside it, then
     os.replace. Variables are stored losslessly compressed (gzip level 4 with byte shuffle,
     which every netCDF-4/HDF5 reader decodes): a 1 mm field of the thesis's plate shrinks from
-    5.6 to 3.5 MB."""
+    5.6 to 3.5 MB. ``single``: float64 variables are stored as float32 (7 significant digits,
+    far finer than a coarse-grained field's statistical noise; about half the bytes);
+    :func:`open_fields` reads them back as float64, equal to :func:`single_precision` of
+    ``ds``."""
     from .atomic import atomic_path
     path = Path(path)
     out = ds.copy(deep=False)
@@ -167,9 +181,25 @@ def write_netcdf(ds: xr.Dataset, path) -> Path:
                  if v is not None}
     enc = {v: {"compression": "gzip", "compression_opts": 4, "shuffle": True}
            for v in out.data_vars if out[v].dtype.kind in "fiu" and out[v].ndim > 0}
+    if single:
+        for v in enc:
+            if out[v].dtype == np.float64:
+                enc[v]["dtype"] = "float32"
     with atomic_path(path) as tmp:
         out.to_netcdf(tmp, engine="h5netcdf", encoding=enc)
     return path
+
+
+def open_fields(path) -> xr.Dataset:
+    """A Fields NetCDF file loaded into memory, float32 variables as float64 (a file written
+    with ``single=True`` reads back as the float64 values it was measured on); not
+    validated (:func:`read_fields` validates)."""
+    with xr.open_dataset(path, engine="h5netcdf") as ds:
+        ds = ds.load()
+    for v in ds.data_vars:
+        if ds[v].dtype == np.float32:
+            ds[v] = ds[v].astype(np.float64)
+    return ds
 
 
 def read_fields(path) -> xr.Dataset:
@@ -177,5 +207,4 @@ def read_fields(path) -> xr.Dataset:
     p = Path(path)
     if not p.is_file():
         raise ValueError(f"fields path = {str(path)!r} is not a file")
-    with xr.open_dataset(p, engine="h5netcdf") as ds:
-        return validate_fields(ds.load())
+    return validate_fields(open_fields(p))

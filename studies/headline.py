@@ -86,15 +86,13 @@ def thesis_references(root=REFERENCE_ROOT) -> list[dict]:
 def load_reference(path=REFERENCE_DIR) -> dict | None:
     """The reference DPM case measured with compare.metrics, or None when it is missing:
     ``{"metrics": ShockMetrics dict, "errors": spread or None, "extra": metrics.json}``."""
-    import xarray as xr
-
     from compare.metrics import regime, shock_metrics, spread
+    from granjet.fields import open_fields
 
     path = Path(path)
     if not (path / "fields.nc").is_file():
         return None
-    with xr.open_dataset(path / "fields.nc", engine="h5netcdf") as ds:
-        ds = ds.load()
+    ds = open_fields(path / "fields.nc")
     extra = {}
     if (path / "metrics.json").is_file():
         extra = json.loads((path / "metrics.json").read_text())

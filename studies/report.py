@@ -42,6 +42,7 @@ from matplotlib.colors import ListedColormap  # noqa: E402
 from compare.metrics import REGIMES, significant  # noqa: E402
 from compare.plots import save_png  # noqa: E402
 from granjet.atomic import atomic_open  # noqa: E402
+from granjet.fields import open_fields  # noqa: E402
 from studies import headline  # noqa: E402
 from studies import store as S  # noqa: E402
 
@@ -87,9 +88,7 @@ def load_failures(results_dir) -> list[dict]:
 
 
 def _fields(rec):
-    import xarray as xr
-    with xr.open_dataset(Path(rec["dir"]) / "fields.nc", engine="h5netcdf") as ds:
-        ds = ds.load()
+    ds = open_fields(Path(rec["dir"]) / "fields.nc")
     return ds.isel(time=-1) if "time" in ds.dims else ds
 
 

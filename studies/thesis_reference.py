@@ -146,7 +146,7 @@ def reduce_run(run_dir: Path, out: Path, average: float, windows: int = 4,
     work.mkdir(parents=True)
     rc = compare_main([str(run_dir), "--out", str(work / "cg"), "--phi", phi,
                        "--t-start", repr(t_end - average), "--t-end", repr(t_end),
-                       "--windows", str(windows)])
+                       "--windows", str(windows), "--single"])
     if rc != 0:
         raise RuntimeError(f"granjet compare {run_dir} failed with exit code {rc}")
     cg = json.loads((work / "cg" / "metrics.json").read_text())

@@ -79,17 +79,15 @@ def chute_points(closure: dict) -> np.ndarray:
 
 def sheet_cells(ref: Path) -> dict:
     """The sheet's cells of a reduced DPM case: h / d, Fr, mu_eff, areal mass, and d."""
-    import xarray as xr
-
     from compare.budget import has_budget_fields, impact_zone, momentum_budget
+    from granjet.fields import open_fields
 
     fpath, ipath = ref / "fields.nc", ref / "inputs.json"
     for p in (fpath, ipath):
         if not p.is_file():
             raise ConfigError(f"case = {str(ref)!r} lacks {p.name}: pass a reference folder "
                               "(granjet thesis-reference --out)")
-    with xr.open_dataset(fpath, engine="h5netcdf") as ds:
-        f = ds.load()
+    f = open_fields(fpath)
     missing = has_budget_fields(f)
     if missing:
         raise ConfigError(f"case = {str(ref)!r} predates the budget fields (missing "

@@ -22,7 +22,13 @@ from compare.coarse_grain import (
     steady_state_error,
 )
 from compare.metrics import shock_metrics
-from granjet.fields import make_fields, read_fields, validate_fields, write_netcdf
+from granjet.fields import (
+    make_fields,
+    read_fields,
+    single_precision,
+    validate_fields,
+    write_netcdf,
+)
 
 from .synthetic import ZETA, G, particle_layer, region_fields
 
@@ -123,6 +129,20 @@ def test_fields_schema_and_netcdf_roundtrip(tmp_path):
         make_fields(s["x"], s["y"], s["h"], s["h"], s["h"], model="swe", inclination_deg=95.0)
 
 
+def test_single_precision_file_reads_back_as_the_rounded_field(tmp_path):
+    f, _ = region_fields("ellipse")
+    full = write_netcdf(f, tmp_path / "f64.nc")
+    half = write_netcdf(f, tmp_path / "f32.nc", single=True)
+    g = read_fields(half)
+    assert all(g[v].dtype == np.float64 for v in g.data_vars)
+    r = single_precision(f)
+    for v in f.data_vars:        # exactly the rounded values, attrs kept; within float32's eps
+        np.testing.assert_array_equal(g[v].values, r[v].values)
+        assert g[v].attrs == f[v].attrs
+        np.testing.assert_allclose(g[v].values, f[v].values, rtol=2**-24, atol=0)
+    assert half.stat().st_size < 0.75 * full.stat().st_size
+
+
 def test_cli_on_a_synthetic_run_dir(tmp_path):
     from compare.cli import main
     _, s, snap = _layer("teardrop", seed=3)
@@ -151,6 +171,15 @@ def test_cli_on_a_synthetic_run_dir(tmp_path):
     g = read_fields(out / "dpm_fields.nc")
     assert g.attrs["model"] == "dpm" and "h_err" in g
     assert "funnel" in g.attrs["plate_flow_rule"] and g.attrs["z_cut_m"] > 0
+    # --single: the file is float32, and the metrics are what that file gives
+    out1 = tmp_path / "out_single"
+    assert main([str(tmp_path / "run"), "--out", str(out1), "--phi", str(PHI), "--t-start", "0",
+                 "--min-count", "5", "--single"]) == 0
+    res1 = json.loads((out1 / "metrics.json").read_text())
+    with xr.open_dataset(out1 / "dpm_fields.nc", engine="h5netcdf") as raw:
+        assert raw["h"].dtype == np.float32
+    again = shock_metrics(read_fields(out1 / "dpm_fields.nc"))[0].to_dict()
+    assert json.loads(json.dumps(again)) == res1["dpm"]
     # bad input fails loud with the parameter named
     assert main([str(tmp_path / "nowhere"), "--out", str(out)]) == 2
 
