@@ -147,8 +147,8 @@ def study_table(recs, refs) -> str:
         run = dpm["run"]
         state = (f"{run.get('simulated_s', float('nan')):.2f} s"
                  + ("" if run.get("complete") else ", <b>interim</b>")
-                 + (f", {run['wall_s']:.0f} s wall on {run.get('threads')} threads"
-                    if run.get("wall_s") is not None else ""))
+                 + (f", {run['wall_s']:.0f} s wall" if run.get("wall_s") is not None else "")
+                 + (f" on {run['threads']} threads" if run.get("threads") else ""))
         cells = [_ref_label(ref), state,
                  f"{dpm['regime']} / {swe['regime'] if swe else '-'} / {th.get('regime', '-')}"]
         for key, _, scale, fmt in STUDY_ROWS:

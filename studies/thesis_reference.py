@@ -112,8 +112,12 @@ def checkpoint_summary(run_dir: Path) -> dict:
     except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as e:
         raise CheckpointError(f"the checkpoint {path} cannot be read ({type(e).__name__}: {e}): "
                               "no interim reduction of it") from e
+    from dpm.runner import read_run_log
+
     wall = max(state["wall"], 1e-12)
-    return dict(time=t, steps=int(round(t / dt)), wall_s=state["wall"], threads=None,
+    log = [e for e in read_run_log(run_dir) if e["sim_time_s"] <= t + 1e-12]
+    return dict(time=t, steps=int(round(t / dt)), wall_s=state["wall"],
+                threads=log[-1]["threads"] if log else None,
                 particles_fixed=n_fixed, counters=counters,
                 particle_steps_per_s=state["particle_steps"] / wall,
                 free_particle_steps_per_s=state["free_particle_steps"] / wall)

@@ -47,6 +47,7 @@ def test_smoke_reference_folder(tmp_path):
     assert R.main(args + ["--interim"]) == 0                # ... unless asked for as interim
     r = json.loads((out / "run.json").read_text())
     assert r["complete"] is False and r["simulated_s"] == pytest.approx(0.16, abs=1e-4)
+    assert r["threads"] == start["threads"]      # from the run log: no summary to say it
     rows = (out / "diagnostics.csv").read_text().splitlines()[1:]
     times = [float(ln.split(",")[0]) for ln in rows]
     assert max(times) <= r["simulated_s"] + 1e-12            # nothing past the checkpoint
