@@ -14,7 +14,7 @@ does. Prints
     granjet_jet preset=thesis-steady t0=... steps=S threads=T free=NF fixed=NX
         free_particle_steps_per_s=F all_particle_steps_per_s=A
 
-and the per-phase profile in the style of benchmarks/amdahl.py: forces, neighbour lists (the
+(``run=RUN_DIR`` in place of the preset with --from-run) and the per-phase profile in the style of benchmarks/amdahl.py: forces, neighbour lists (the
 serial part of a rebuild beside it), integration, insertion/removal events, writers,
 checkpoints, and the rest (Python between kernels). --repeat keeps the fastest window.
 
@@ -132,7 +132,8 @@ def main(argv=None):
               key=lambda r: r["wall"])
     wall, steps, t = res["wall"], res["steps"], res["timings"]
     free_ps, all_ps = res["free"] * steps / wall, res["all"] * steps / wall
-    print(f"granjet_jet preset={PRESET} t0={res['t0']:.4f}s steps={steps} threads={args.threads} "
+    state = f"run={args.from_run}" if args.from_run is not None else f"preset={PRESET}"
+    print(f"granjet_jet {state} t0={res['t0']:.4f}s steps={steps} threads={args.threads} "
           f"free={res['free']:.0f} fixed={res['fixed']} wall_s={wall:.2f} "
           f"free_particle_steps_per_s={free_ps:.4e} all_particle_steps_per_s={all_ps:.4e} "
           f"rebuilds={res['rebuilds']} events={args.events}")
