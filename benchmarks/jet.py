@@ -14,9 +14,10 @@ does. Prints
     granjet_jet preset=thesis-steady t0=... steps=S threads=T free=NF fixed=NX
         free_particle_steps_per_s=F all_particle_steps_per_s=A
 
-(``run=RUN_DIR`` in place of the preset with --from-run) and the per-phase profile in the style of benchmarks/amdahl.py: forces, neighbour lists (the
-serial part of a rebuild beside it), integration, insertion/removal events, writers,
-checkpoints, and the rest (Python between kernels). --repeat keeps the fastest window.
+(``run=RUN_DIR`` in place of the preset with --from-run) and the per-phase profile in the
+style of benchmarks/amdahl.py: forces, neighbour lists (the serial part of a rebuild beside
+it), integration, insertion/removal events, writers, checkpoints, and the rest (Python
+between kernels). --repeat keeps the fastest window.
 
 --from-run takes the state from a run directory's last checkpoint instead (a long run's own
 state, e.g. the thesis run at t = 2.5 s, 2.7e5 free particles): the window runs on a copy
