@@ -214,6 +214,10 @@ class JetRun:
         self._append("diagnostics", ",".join(repr(v) if isinstance(v, float) else str(v)
                                              for v in vals) + "\n")
 
+    def _threads_used(self) -> int:
+        """The numba threads the solver runs on (its own setting, else numba's default)."""
+        return int(self.sim.threads or numba.config.NUMBA_NUM_THREADS)
+
     def _log(self, event: str) -> None:
         """Append this start or resume to RUN_LOG: a long run may span several versions of
         the code, and its summary alone names none."""
@@ -221,7 +225,7 @@ class JetRun:
 
         entry = {"event": event, "sim_time_s": float(self.sim.time), "commit": commit(),
                  "date": _time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-                 "threads": int(self.sim.threads or numba.config.NUMBA_NUM_THREADS)}
+                 "threads": self._threads_used()}
         with open(self.dir / RUN_LOG, "a") as f:
             f.write(json.dumps(entry) + "\n")
             f.flush()
@@ -313,7 +317,7 @@ class JetRun:
                     wall_s=st["wall"], particles_total=int(sim.n_particles),
                     particles_free=self.scen.n_free(),
                     particles_fixed=int(self.scen.n_fixed), counters=dict(self.scen.counters),
-                    threads=int(self.sim.threads or numba.config.NUMBA_NUM_THREADS),
+                    threads=self._threads_used(),
                     particle_steps_per_s=st["particle_steps"] / wall,
                     free_particle_steps_per_s=st["free_particle_steps"] / wall,
                     timings=dict(sim.timings))
@@ -342,12 +346,14 @@ def run_jet(cfg: C.JetConfig, out_dir, progress: bool = True, overwrite: bool = 
         r.close()
 
 
-def read_run_log(run_dir) -> list[dict]:
-    """The entries of a run directory's RUN_LOG (empty for a run that predates it)."""
+def read_run_log(run_dir, until: float | None = None) -> list[dict]:
+    """The entries of a run directory's RUN_LOG (empty for a run that predates it); with
+    ``until`` [s], those at or before that simulated time (a reduction up to a checkpoint)."""
     p = Path(run_dir) / RUN_LOG
     if not p.is_file():
         return []
-    return [json.loads(ln) for ln in p.read_text().splitlines() if ln.strip()]
+    log = [json.loads(ln) for ln in p.read_text().splitlines() if ln.strip()]
+    return log if until is None else [e for e in log if e["sim_time_s"] <= until + 1e-12]
 
 
 def resume_jet(out_dir, progress: bool = True, duration: float | None = None) -> dict:

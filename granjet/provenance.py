@@ -8,11 +8,11 @@ from pathlib import Path
 _TREE = Path(__file__).resolve().parent
 
 
-def commit(short: bool = False) -> str:
+def commit() -> str:
     """HEAD of the repository holding this package, with ``-dirty`` when a tracked file
     differs from it; ``"unknown"`` outside a git checkout (an installed wheel)."""
     try:
-        head = subprocess.run(["git", "rev-parse", *(["--short"] if short else []), "HEAD"],
+        head = subprocess.run(["git", "rev-parse", "HEAD"],
                               capture_output=True, text=True, cwd=_TREE, check=True
                               ).stdout.strip()
         dirty = subprocess.run(["git", "diff", "--quiet", "HEAD", "--"], cwd=_TREE,

@@ -72,7 +72,7 @@ def thesis_references(root=REFERENCE_ROOT) -> list[dict]:
     import tomllib
 
     out = []
-    for p in sorted(Path(root).glob("thesis-*")):
+    for p in Path(root).glob("thesis-*"):
         if not ((p / "fields.nc").is_file() and (p / "config.toml").is_file()):
             continue
         cfg = tomllib.loads((p / "config.toml").read_text())
@@ -130,17 +130,23 @@ def _ref_label(ref) -> str:
             f"H_f = {ref['fall_height_m'] * 1e3:g} mm)")
 
 
-def study_table(recs, refs) -> str:
-    """Every thesis-scale DPM reference beside its matched shallow flow and the thesis's own
-    numbers (HTML): regime, then each STUDY_ROWS metric as DPM (95 % interval) / shallow
-    flow / thesis, with the significance verdict of compare.metrics.significant."""
+def load_study(refs) -> list[tuple[dict, dict]]:
+    """Each of :func:`thesis_references`' folders with its :func:`load_reference` record,
+    measured once for the report's table and phase diagram."""
+    return [(ref, load_reference(ref["dir"])) for ref in refs]
+
+
+def study_table(recs, study) -> str:
+    """Every thesis-scale DPM reference (``study``: :func:`load_study`) beside its matched
+    shallow flow and the thesis's own numbers (HTML): regime, then each STUDY_ROWS metric as
+    DPM (95 % interval) / shallow flow / thesis, with the significance verdict of
+    compare.metrics.significant."""
     from compare.metrics import significant
 
     head = ["case", "run", "regime: DPM / shallow flow / thesis"] + [
         f"{label}: DPM / shallow flow / thesis" for _, label, _, _ in STUDY_ROWS]
     rows = []
-    for ref in refs:
-        dpm = load_reference(ref["dir"])
+    for ref, dpm in study:
         swe = matched_swe(recs, ref["dir"])
         th = THESIS_STUDY.get((round(ref["inclination_deg"], 3),
                                round(ref["fall_height_m"], 5)), {})
@@ -164,11 +170,11 @@ def study_table(recs, refs) -> str:
     return f"<table><tr>{h}</tr>{b}</table>"
 
 
-def study_records(refs) -> list[dict]:
-    """The thesis-scale DPM references as phase-diagram records (series ``dpm_thesis``)."""
+def study_records(study) -> list[dict]:
+    """The thesis-scale DPM references (``study``: :func:`load_study`) as phase-diagram
+    records (series ``dpm_thesis``)."""
     out = []
-    for ref in refs:
-        rec = load_reference(ref["dir"])
+    for ref, rec in study:
         out.append({"series": "dpm_thesis", "inclination_deg": ref["inclination_deg"],
                     "fall_height_m": ref["fall_height_m"], "regime": rec["regime"],
                     "metrics": rec["metrics"], "case_id": ref["name"],
@@ -213,9 +219,14 @@ def table(dpm_rec, swe_rec) -> str:
     return f"<table><tr>{h}</tr>{b}</table>"
 
 
-def section(recs, reference_dir=REFERENCE_DIR) -> str:
-    """The report's first section (HTML)."""
-    ref = load_reference(reference_dir)
+def section(recs, reference_dir=REFERENCE_DIR, study=None) -> str:
+    """The report's first section (HTML). ``study``: :func:`load_study` of the thesis-scale
+    folders beside ``reference_dir`` (loaded here when not given)."""
+    if study is None:
+        study = load_study(thesis_references(Path(reference_dir).parent))
+    ref = next((rec for r, rec in study if Path(r["dir"]) == Path(reference_dir)), None)
+    if ref is None:
+        ref = load_reference(reference_dir)
     swe = matched_swe(recs, reference_dir)
     notes = []
     if ref is None:
@@ -240,10 +251,9 @@ def section(recs, reference_dir=REFERENCE_DIR) -> str:
     out = ("<h2>Headline: the thesis's steady case (zeta = 26.7 deg, H_f = 50 mm, "
            "D = 15 mm)</h2>" + "".join(f"<p><b>{n}</b></p>" for n in notes)
            + table(ref, swe) + f"<p class=note>{err_note}</p>")
-    refs = thesis_references(Path(reference_dir).parent)
-    if refs:
+    if study:
         out += ("<h3>The thesis's parameter study at the thesis's scale (d = 0.6 mm)</h3>"
-                + study_table(recs, refs)
+                + study_table(recs, study)
                 + "<p class=note>Each committed <code>reference/thesis-*</code> DPM run, measured "
                 "with compare.metrics, beside the shallow flow matched to its own jet "
                 "(<code>swe_thesis</code>) and the thesis's numbers (Fransen 2012, §5.7-5.8). "

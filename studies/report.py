@@ -389,8 +389,8 @@ REGIME_NOTE = ("<p class=note>Regime rule (<code>compare.metrics.regime</code>):
                "lowest point on the centreline (thesis 5.7.1).</p>")
 
 
-def _phase_section(recs, failed, out, reference_root=headline.REFERENCE_ROOT) -> list:
-    thesis = headline.study_records(headline.thesis_references(reference_root))
+def _phase_section(recs, failed, out, study=()) -> list:
+    thesis = headline.study_records(study)
     parts = ["<h2>Phase diagram</h2>"
              + _img(phase_diagram(thesis + list(recs), out / "phase_diagram.png", failed),
                     "phase diagram")
@@ -604,6 +604,8 @@ def build_report(results_dir, out_dir=None, reference_dir=None) -> Path:
         raise ValueError(f"results_dir = {str(results_dir)!r} holds no finished case "
                          "(cases/*/metrics.json)")
     sweep = S.read_metrics(results_dir / "sweep.json") or {}
+    reference_dir = reference_dir or headline.REFERENCE_DIR
+    study = headline.load_study(headline.thesis_references(Path(reference_dir).parent))
     by_point: dict = {}
     for r in recs:
         by_point.setdefault(_point(r), {})[r["series"]] = r
@@ -612,10 +614,9 @@ def build_report(results_dir, out_dir=None, reference_dir=None) -> Path:
              f" {len(recs)} finished cases; preset "
              f"<code>{html.escape(str(sweep.get('preset', '?')))}"
              f"</code>; built {html.escape(time.strftime('%F %T'))}.</p>",
-             headline.section(recs, reference_dir or headline.REFERENCE_DIR)]
+             headline.section(recs, reference_dir, study)]
     parts += prediction_section()
-    parts += _phase_section(recs, load_failures(results_dir), out,
-                            Path(reference_dir or headline.REFERENCE_DIR).parent)
+    parts += _phase_section(recs, load_failures(results_dir), out, study)
     parts += _metrics_section(by_point)
     parts += _side_by_side_section(by_point, out)
     parts += _cases_section(recs)

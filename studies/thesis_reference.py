@@ -115,7 +115,7 @@ def checkpoint_summary(run_dir: Path) -> dict:
     from dpm.runner import read_run_log
 
     wall = max(state["wall"], 1e-12)
-    log = [e for e in read_run_log(run_dir) if e["sim_time_s"] <= t + 1e-12]
+    log = read_run_log(run_dir, until=t)
     return dict(time=t, steps=int(round(t / dt)), wall_s=state["wall"],
                 threads=log[-1]["threads"] if log else None,
                 particles_fixed=n_fixed, counters=counters,
@@ -180,7 +180,7 @@ def reduce_run(run_dir: Path, out: Path, average: float, windows: int = 4,
                counters=summary["counters"],
                particle_steps_per_s=summary["particle_steps_per_s"],
                free_particle_steps_per_s=summary["free_particle_steps_per_s"])
-    log = [e for e in read_run_log(run_dir) if e["sim_time_s"] <= t_end + 1e-12]
+    log = read_run_log(run_dir, until=t_end)
     if log:   # the code each start and resume ran (run.json's commit is this reduction's)
         run["run_log"] = log
     with atomic_open(work / "run.json") as f:

@@ -103,7 +103,7 @@ def test_every_thesis_scale_reference_meets_its_own_matched_shallow_flow(tmp_pat
     assert headline.matched_swe(recs, steady)["metrics"]["length_m"] == 0.0456
     assert headline.matched_swe(recs, other)["metrics"]["length_m"] == 0.123
     assert headline.matched_swe(recs, tmp_path / "thesis-23deg") is None
-    table = headline.study_table(recs, refs)
+    table = headline.study_table(recs, headline.load_study(refs))
     rows = table.split("<tr>")[2:]
     assert "thesis-steady" in rows[0] and "45.6" in rows[0] and "123.0" not in rows[0]
     assert "thesis-29deg" in rows[1] and "123.0" in rows[1]
@@ -111,7 +111,7 @@ def test_every_thesis_scale_reference_meets_its_own_matched_shallow_flow(tmp_pat
     assert "/ 50.0" in rows[1] and "/ 45.0" in rows[1] and "/ 0.68" in rows[1]
     text = headline.section(recs, steady)
     assert "parameter study at the thesis's scale" in text and "thesis-29deg" in text
-    pts = headline.study_records(refs)
+    pts = headline.study_records(headline.load_study(refs))
     assert {r["series"] for r in pts} == {"dpm_thesis"}
     assert [(r["inclination_deg"], r["regime"]) for r in pts] == [(26.7, base["regime"]),
                                                                  (29.0, base["regime"])]
