@@ -30,7 +30,9 @@ earth-pressure ratio K) and ``base = -mu(h, Fr) rho_a g cos(zeta) u_a / |u|`` (i
 law, evaluated by the caller at the particles' h and Fr). Diagnostics of the assumptions:
 shape factor ``chi = M_ss / (rho_a |u|^2)`` along the flow direction s, earth-pressure ratio
 ``K_ss = S_ss / S_zz``, effective friction ``mu_eff = -tau_b . s / tau_bz``, and the
-hydrostatic ratio ``S_zz / (-rho_a g cos(zeta) h / 2)``.
+hydrostatic ratio ``S_zz / (-rho_a g cos(zeta) h / 2)``; each is a map of cell ratios, and a
+region's value is the ratio of the region's sums of numerator and denominator
+(:func:`region_means`).
 
 Derivatives are second-order central differences on the Fields' grid (one-sided at the edges);
 cells without flow count as zero mass, flux and stress.
@@ -53,6 +55,8 @@ NEEDED = ("mass_areal",) + tuple(k for k in BUDGET_FIELDS
 TERMS = ("adv", "dev", "stress", "grav", "base", "column", "residual")
 MODEL_TERMS = ("dev_model", "stress_model", "base_model", "residual_model")
 DIAGNOSTICS = ("chi", "K_ss", "mu_eff", "hydrostatic", "mu_model")
+NUM, DEN = "__num", "__den"
+"""Suffixes of each diagnostic's numerator and denominator maps in the budget Dataset."""
 
 
 def _z(a):
@@ -126,11 +130,13 @@ def momentum_budget(fields: xr.Dataset, *, mu=None, K: float = 1.0) -> xr.Datase
         sy = np.where(moving, v / speed, np.nan)
         m_ss = M["xx"] * sx * sx + 2 * M["xy"] * sx * sy + M["yy"] * sy * sy
         s_ss = S["xx"] * sx * sx + 2 * S["xy"] * sx * sy + S["yy"] * sy * sy
-        diag = {"chi": np.where(moving, m_ss / (rho * speed ** 2), np.nan),
-                "K_ss": np.where(flow & (S["zz"] < 0), s_ss / S["zz"], np.nan),
-                "mu_eff": np.where(moving & (tb[2] > 0), -(tb[0] * sx + tb[1] * sy) / tb[2],
-                                   np.nan),
-                "hydrostatic": np.where(flow & (h > 0), S["zz"] / (-rho * gc * h / 2), np.nan)}
+        # each diagnostic as (numerator, denominator) on the cells where it is defined: the
+        # maps are their ratio, a region's value the ratio of their sums (region_means)
+        parts = {"chi": (moving, m_ss, rho * speed ** 2),
+                 "K_ss": (flow & (S["zz"] < 0), s_ss, S["zz"]),
+                 "mu_eff": (moving & (tb[2] > 0), -(tb[0] * sx + tb[1] * sy), tb[2]),
+                 "hydrostatic": (flow & (h > 0), S["zz"], -rho * gc * h / 2)}
+        diag = {k: np.where(ok, num / den, np.nan) for k, (ok, num, den) in parts.items()}
     if mu is not None:
         mu = np.asarray(mu, float)
         if mu.shape != rho.shape:
@@ -144,6 +150,8 @@ def momentum_budget(fields: xr.Dataset, *, mu=None, K: float = 1.0) -> xr.Datase
         t["residual_model"] = tuple(t["grav"][c] + t["stress_model"][c] + t["base_model"][c]
                                     + t["column"][c] - t["adv"][c] for c in range(2))
         diag["mu_model"] = np.where(moving, mu, np.nan)
+        # weighted by the model's basal normal stress, as its friction term is
+        parts["mu_model"] = (moving & np.isfinite(mu), mu * rho * gc, rho * gc)
     data = {}
     for name, (tx, ty) in t.items():
         data[f"{name}_x"] = (("y", "x"), np.where(flow, tx, np.nan), {"units": "N m^-2"})
@@ -151,7 +159,10 @@ def momentum_budget(fields: xr.Dataset, *, mu=None, K: float = 1.0) -> xr.Datase
         data[f"{name}_s"] = (("y", "x"), np.where(moving, tx * sx + ty * sy, np.nan),
                              {"units": "N m^-2", "long_name": f"{name}, along the flow"})
     for k, a in diag.items():
+        ok, num, den = parts[k]
         data[k] = (("y", "x"), a, {"units": "1"})
+        data[f"{k}{NUM}"] = (("y", "x"), np.where(ok, num, np.nan), {"units": "N m^-2"})
+        data[f"{k}{DEN}"] = (("y", "x"), np.where(ok, den, np.nan), {"units": "N m^-2"})
     data["rho_g"] = (("y", "x"), np.where(flow, rho * g, np.nan),
                      {"units": "N m^-2", "long_name": "areal weight rho_a g"})
     return xr.Dataset(data, coords={"x": fields["x"], "y": fields["y"]},
@@ -190,8 +201,11 @@ def regions(fields: xr.Dataset, region_mask, impact_mask, band_m: float) -> dict
 
 
 def region_means(budget: xr.Dataset, masks: dict) -> dict:
-    """Area means of every term (x and along-flow components, N m^-2; and over the region's
-    mean ``rho_a g``, in units of the weight) and diagnostic per region."""
+    """Area means of every term per region (x and along-flow components, N m^-2; and over the
+    region's mean ``rho_a g``, in units of the weight), and each diagnostic as the ratio of its
+    numerator's and denominator's sums over the region (``mu_eff``: the region's friction force
+    over its normal force), which slow cells with near-zero speed or stress cannot dominate as
+    they dominate a mean of cell ratios."""
     out = {}
     for name, mask in masks.items():
         mask = np.asarray(mask, bool)
@@ -200,7 +214,14 @@ def region_means(budget: xr.Dataset, masks: dict) -> dict:
             rg = float(np.nanmean(budget["rho_g"].values[mask]))
             rec["rho_g_N_m2"] = rg
             for v in budget.data_vars:
-                if v == "rho_g":
+                if v == "rho_g" or v.endswith((NUM, DEN)):
+                    continue
+                if f"{v}{NUM}" in budget:
+                    num = budget[f"{v}{NUM}"].values[mask]
+                    den = budget[f"{v}{DEN}"].values[mask]
+                    ok = np.isfinite(num) & np.isfinite(den)
+                    dsum = float(den[ok].sum())
+                    rec[v] = float(num[ok].sum()) / dsum if ok.any() and dsum != 0 else None
                     continue
                 a = budget[v].values[mask]
                 val = float(np.nanmean(a)) if np.isfinite(a).any() else None

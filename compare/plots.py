@@ -62,15 +62,35 @@ def top_views(fields_list, path, *, labels=None, metrics=None, time=None, h_max_
     return save_png(fig, path, dpi)
 
 
-def save_png(fig, path, dpi=110) -> Path:
-    """Write `fig` as PNG atomically (temporary file, then os.replace) and close it."""
+def palette_png(src) -> bytes:
+    """The PNG ``src`` (a path or the bytes) re-encoded with a 256-colour palette: about a
+    third of the bytes of matplotlib's RGBA for these plots."""
+    import io
+
+    from PIL import Image  # matplotlib's own dependency
+
+    buf = io.BytesIO()
+    with Image.open(io.BytesIO(src) if isinstance(src, bytes) else src) as im:
+        im.convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT).save(
+            buf, format="png", optimize=True)
+    return buf.getvalue()
+
+
+def save_png(fig, path, dpi=110, palette=False) -> Path:
+    """Write `fig` as PNG atomically (temporary file, then os.replace) and close it;
+    ``palette``: with a 256-colour palette (:func:`palette_png`), for committed figures."""
+    import io
+
     import matplotlib.pyplot as plt
 
     from granjet.atomic import atomic_path
     path = Path(path)
     try:
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=dpi)
+        data = palette_png(buf.getvalue()) if palette else buf.getvalue()
         with atomic_path(path) as tmp:
-            fig.savefig(tmp, format="png", dpi=dpi)
+            Path(tmp).write_bytes(data)
     finally:
         plt.close(fig)
     return path

@@ -14,9 +14,10 @@ radius and phi) is run on the same grid for the profiles; both models' metrics l
 footprint out of the lowest point and the least depth (as granjet predict). Writes to DIR (default
 ``RUN_OR_REFERENCE/budget``), each file atomically:
 
-  budget.json       region means of every term and diagnostic (impact footprint, the sheet
-                    inside the enclosed region, the jump band, outside), both models' metrics,
-                    and per region the model's friction and pressure over the particles'
+  budget.json       per region (impact footprint, the sheet inside the enclosed region, the
+                    jump band, outside) the mean of every term and each diagnostic as the ratio
+                    of the region's sums; both models' metrics; per region the model's friction
+                    and pressure over the particles'
   profiles.png      h, u, Fr of both models on the centreline and three cross-sections
   terms.png         maps of each term (x component over the local weight rho_a g)
   diagnostics.png   maps of shape factor, earth-pressure ratio, mu_eff against the law's mu,
@@ -210,7 +211,7 @@ def _fig_profiles(dpm, swe_f, m_dpm, path):
             for a in ax[r]:
                 a.axhline(1.0, color="0.6", lw=0.8)
     ax[0, 0].legend()
-    return save_png(fig, path)
+    return save_png(fig, path, palette=True)
 
 
 def _fig_maps(b, fields, names, path, title):
@@ -242,7 +243,7 @@ def _fig_maps(b, fields, names, path, title):
     for k in range(n, rows * cols):
         axes[k // cols, k % cols].axis("off")
     fig.suptitle(title)
-    return save_png(fig, path)
+    return save_png(fig, path, palette=True)
 
 
 TERM_MAPS = (("adv_x", "advection d(rho u u), over rho g", (-1, 1), "RdBu_r"),

@@ -211,7 +211,7 @@ def _fig(case, runs, path):
         a.set_ylabel("h [mm]")
     ax[0].legend()
     fig.suptitle(case["name"])
-    return save_png(fig, path)
+    return save_png(fig, path, palette=True)
 
 
 def _cached(nc: Path):

@@ -40,7 +40,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 
 from compare.metrics import REGIMES, significant  # noqa: E402
-from compare.plots import save_png  # noqa: E402
+from compare.plots import palette_png, save_png  # noqa: E402
 from granjet.atomic import atomic_open  # noqa: E402
 from granjet.fields import open_fields  # noqa: E402
 from studies import headline  # noqa: E402
@@ -259,22 +259,8 @@ def sections(items, path: Path, xs) -> Path:
 
 
 # ----------------------------------------------------------------------------- html
-def _palette_png(path: Path) -> bytes:
-    """The PNG at ``path`` re-encoded with a 256-colour palette (what the report embeds: about
-    a third of the bytes of matplotlib's RGBA for these plots; the PNG file itself is kept)."""
-    import io
-
-    from PIL import Image  # matplotlib's own dependency
-
-    buf = io.BytesIO()
-    with Image.open(path) as im:
-        im.convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT).save(
-            buf, format="png", optimize=True)
-    return buf.getvalue()
-
-
 def _img(path: Path, alt="") -> str:
-    b = base64.b64encode(_palette_png(path)).decode()
+    b = base64.b64encode(palette_png(path)).decode()
     return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{b}">'
 
 

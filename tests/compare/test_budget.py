@@ -184,6 +184,24 @@ def test_budget_region_means_and_fail_loud(coarse):
         momentum_budget(fields.drop_vars("S_xx"))
 
 
+def test_region_diagnostic_is_the_ratio_of_sums(coarse):
+    # a slow cell (speed 1e-3 of the rest) turns its cell ratio chi into ~1e6 x its
+    # fluctuations; the region's value is its momentum flux over its rho |u|^2, which that cell
+    # barely touches
+    fields, _, _, _ = coarse
+    f = fields.copy(deep=True)
+    j, i = 3, 40
+    f["u"][j, i] *= 1e-3
+    f["v"][j, i] *= 1e-3
+    b = momentum_budget(f)
+    assert b["chi"].values[j, i] > 1e4
+    flow = np.isfinite(b["chi"].values)
+    rec = region_means(b, {"all": flow})["all"]
+    assert np.nanmean(b["chi"].values[flow]) > 10
+    assert rec["chi"] == pytest.approx(CHI, rel=2e-3)
+    assert rec["mu_eff"] == pytest.approx(MU, rel=1e-6)
+
+
 def test_column_rule_removes_a_falling_column_and_keeps_the_layer():
     rng = np.random.default_rng(3)
     H_f, d = 0.05, 1e-3

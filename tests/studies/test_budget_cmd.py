@@ -4,15 +4,12 @@ discretisation level; a folder whose Fields lack the budget variables fails loud
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 
 from granjet.fields import write_netcdf
 from studies import budget
 from tests.compare.test_budget import budget_of
-
-ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_budget_command_on_an_exact_steady_flow(tmp_path):
@@ -43,8 +40,15 @@ def test_budget_command_on_an_exact_steady_flow(tmp_path):
 
 
 def test_budget_command_fails_loud_without_budget_fields(tmp_path, capsys):
-    rc = budget.main([str(ROOT / "reference" / "thesis-steady"), "--out", str(tmp_path),
-                      "--no-swe"])
+    # a reference folder reduced before the budget variables existed: its fields hold h, u, v
+    fields, _, _, _ = budget_of(a=0.5e-3, dx=1e-3, w=2e-3)
+    ref = tmp_path / "ref"
+    ref.mkdir()
+    write_netcdf(fields.drop_vars([v for v in fields.data_vars if v.startswith(("M_", "S_"))]),
+                 ref / "fields.nc")
+    (ref / "inputs.json").write_text(json.dumps({"impact_x_m": 0.01, "impact_y_m": 0.015,
+                                                 "nozzle_diameter_m": 0.004}))
+    rc = budget.main([str(ref), "--out", str(tmp_path / "out"), "--no-swe"])
     assert rc == 2
     err = capsys.readouterr().err
     assert "budget variables" in err and "M_xx" in err and "granjet compare" in err
