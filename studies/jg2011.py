@@ -33,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from granjet import provenance
+
 #: Froude levels tried in turn; the gaps are the spread of the post-shock Froude number
 #: (1-6 behind the teardrop's shock at 26.7 deg) below the sheet's (7-13).
 LEVELS = (1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 6.0)
@@ -144,13 +146,7 @@ def _machine() -> dict:
                     if ln.startswith("Model name")), "")
     except OSError:
         pass
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                                text=True, check=False,
-                                cwd=Path(__file__).resolve().parent).stdout.strip()
-    except OSError:
-        commit = ""
-    return {"cpu": cpu or platform.processor(), "commit": commit,
+    return {"cpu": cpu or platform.processor(), "commit": provenance.commit(),
             "numba_threads": os.environ.get("NUMBA_NUM_THREADS", "default"),
             "date": time.strftime("%Y-%m-%d")}
 
