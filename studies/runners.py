@@ -28,7 +28,7 @@ from .cases import (
     partner_id,
 )
 from .cluster import set_threads
-from .store import SCHEMA, case_dir, clear, read_metrics, write_json
+from .store import SCHEMA, case_dir, clear, read_metrics, source_fingerprint, write_json
 
 
 def _record(case, metrics, reg, wall_s, nozzle_m, errors, extra) -> dict:
@@ -47,7 +47,8 @@ def resolve_match(case: SweCase, root) -> tuple[Path, float | None, dict]:
     it must have finished (the sweep runs a paired case after its partner)."""
     pid = partner_id(case)
     if pid is None:
-        return Path(case.matched_to), None, {"run_dir": str(case.matched_to)}
+        return Path(case.matched_to), None, {"run_dir": str(case.matched_to),
+                                             "fingerprint": source_fingerprint(case.matched_to)}
     pdir = Path(root) / "cases" / pid
     rec = read_metrics(pdir / "metrics.json")
     if rec is None or rec.get("status") != "done" or rec.get("model") != "dpm":

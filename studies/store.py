@@ -6,10 +6,14 @@ metrics with their error bars, the regime and timings), each to a temporary name
 carries this :data:`SCHEMA` and the same config and ``fields.nc`` opens
 (:func:`case_status`); anything else is *broken* and is redone from scratch (a DPM case
 resumes from its own checkpoint if its ``run/config.toml`` is the same configuration).
+A shallow-flow case matched to a DPM folder (``SweCase.matched_to``, a run or reference folder)
+also records that folder's :func:`source_fingerprint`: regenerating the folder makes the case
+*broken*, so a rerun matches the jet as the folder now has it.
 A failed case leaves ``error.json`` beside them.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import shutil
 from pathlib import Path
@@ -18,12 +22,27 @@ import numpy as np
 
 from granjet.atomic import atomic_open
 
-from .cases import case_config, case_id
+from .cases import case_config, case_id, partner_id
 
 #: 3: DPM cases reduced by compare.coarse_grain.reduce_plate_flow (falling-column rule,
 #: basal velocity), so an older DPM case is re-reduced from its kept run
 SCHEMA = 3
 """Version of metrics.json (2: flow-based metrics with error bars); another version is broken."""
+
+
+MATCH_FILES = ("inputs.json", "config.toml", "diagnostics.csv", "metrics.json")
+"""What ``swe.jet.read_dpm_inputs`` reads from a DPM folder to match a jet to it."""
+
+
+def source_fingerprint(folder) -> str:
+    """SHA-1 of the :data:`MATCH_FILES` ``folder`` holds (name and bytes of each): what a
+    matched shallow-flow case was matched to."""
+    h = hashlib.sha1()
+    for name in MATCH_FILES:
+        p = Path(folder) / name
+        if p.is_file():
+            h.update(name.encode() + b"\0" + p.read_bytes() + b"\0")
+    return h.hexdigest()
 
 
 def case_dir(root, case) -> Path:
@@ -57,13 +76,19 @@ def read_metrics(path) -> dict | None:
 
 
 def case_status(root, case) -> str:
-    """``"done"`` (finished, same config, fields.nc opens), ``"missing"`` or ``"broken"``."""
+    """``"done"`` (finished, same config, the same matched folder, fields.nc opens),
+    ``"missing"`` or ``"broken"``."""
     d = case_dir(root, case)
     if not d.exists():
         return "missing"
     rec = read_metrics(d / "metrics.json")
     if (rec is None or rec.get("schema") != SCHEMA or rec.get("status") != "done"
             or rec.get("config") != case_config(case)):
+        return "broken"
+    # matched to a folder: done only for the jet as the folder has it now
+    if (getattr(case, "matched_to", None) and partner_id(case) is None
+            and (rec.get("matched_to") or {}).get("fingerprint")
+            != source_fingerprint(case.matched_to)):
         return "broken"
     try:
         import xarray as xr

@@ -1,6 +1,7 @@
 """studies.cases without Dask: config validation, case identity, the regime rule on analytic
 regions, the plate-flow filter."""
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -165,3 +166,25 @@ def test_friction_by_name_is_stored_as_the_laws_parameters():
         friction_params("bogus")
     with pytest.raises(ConfigError, match="5 numbers"):
         SweCase(26.7, 0.05, friction=(1.0, 2.0))
+
+
+def test_a_matched_case_is_redone_when_its_folder_changes(tmp_path):
+    import json
+    import shutil
+    ref = tmp_path / "ref"
+    src = Path(__file__).resolve().parents[2] / "reference" / "quick-26.7deg"
+    ref.mkdir()
+    for name in S.MATCH_FILES:
+        if (src / name).is_file():
+            shutil.copy(src / name, ref / name)
+    case = C.SweCase(26.7, 0.05, cell_size_m=6e-3, t_end=0.3, steady_interval=0.1,
+                     matched_to=str(ref))
+    R.run_case(case, tmp_path / "out")
+    assert S.case_status(tmp_path / "out", case) == "done"
+    rec = S.read_metrics(S.case_dir(tmp_path / "out", case) / "metrics.json")
+    assert rec["matched_to"]["fingerprint"] == S.source_fingerprint(ref)
+    # the folder regenerated (a new realization: another phi): the same case id, redone
+    m = json.loads((ref / "metrics.json").read_text())
+    m["phi"] = 0.9 * m["phi"]
+    (ref / "metrics.json").write_text(json.dumps(m))
+    assert S.case_status(tmp_path / "out", case) == "broken"
