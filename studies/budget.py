@@ -17,7 +17,8 @@ footprint out of the lowest point and the least depth (as granjet predict). Writ
   budget.json       per region (impact footprint, the sheet inside the enclosed region, the
                     jump band, outside) the mean of every term and each diagnostic as the ratio
                     of the region's sums; both models' metrics; per region the model's friction
-                    and pressure over the particles'
+                    and pressure over the particles'; both models' sheet on rings around the
+                    impact (volume flux, down-slope speed and depth)
   profiles.png      h, u, Fr of both models on the centreline and three cross-sections
   terms.png         maps of each term (x component over the local weight rho_a g)
   diagnostics.png   maps of shape factor, earth-pressure ratio, mu_eff against the law's mu,
@@ -264,6 +265,35 @@ DIAG_MAPS = (("chi", "shape factor chi", (0.8, 1.6), "viridis"),
              ("mu_model", "mu of the friction law", (0.0, 1.0), "viridis"))
 
 
+SHEET_RINGS = (1.25, 1.5, 2.0, 3.0)
+"""Radii of the sheet's rings, in the footprint's down-slope semi-axis R / cos(zeta)."""
+
+
+def sheet(fields, impact_xy, radii) -> list:
+    """The sheet leaving the impact on rings of ``radii`` [m] (compare.budget.sheet_profile,
+    16 azimuth bins): per ring the volume flux [m^3/s], the flux-weighted radial speed over
+    the ring and in the down-slope sector |theta| < 22.5 deg [m/s], that sector's mean depth
+    [m] and its share of the flux (the sheet's angular distribution)."""
+    from compare.budget import sheet_profile
+
+    out = []
+    for r in radii:
+        p = sheet_profile(fields, impact_xy, r, n_theta=16)
+        q = np.array(p["flux_per_rad"])[[0, -1]]
+        u = np.array(p["radial_speed_m_s"])[[0, -1]]
+        h = np.array(p["depth_m"])[[0, -1]]
+        ok = np.isfinite(u) & (q > 0)
+        out.append({"radius_m": r, "volume_flux_m3_s": p["volume_flux_m3_s"],
+                    "mean_radial_speed_m_s": p["mean_radial_speed_m_s"],
+                    "downslope_speed_m_s": float((q[ok] * u[ok]).sum() / q[ok].sum())
+                    if ok.any() else None,
+                    "downslope_depth_m": float(np.nanmean(h)) if np.isfinite(h).any() else None,
+                    "downslope_flux_fraction": float(q.sum() * (2 * math.pi / 16)
+                                                     / p["volume_flux_m3_s"])
+                    if p["volume_flux_m3_s"] > 0 else None})
+    return out
+
+
 # ----------------------------------------------------------------------------- command
 def run(args) -> dict:
     from compare.metrics import shock_metrics
@@ -319,10 +349,16 @@ def run(args) -> dict:
            "means": means, "assumptions": assumptions(means),
            "dpm_metrics": m_dpm.to_dict(), "summary": {"dpm": s_dpm},
            "dpm_metrics_source": mrec.get("dpm", {}) if mrec else {}}
+    a_fp = radius / math.cos(math.radians(float(fields.attrs["inclination_deg"])))
+    radii = [k * a_fp for k in SHEET_RINGS]
+    res["sheet"] = {"rings": "radii in the footprint's down-slope semi-axis R / cos(zeta): "
+                             + ", ".join(f"{k:g}" for k in SHEET_RINGS),
+                    "dpm": sheet(fields, impact, radii)}
     if swe_f is not None:
         m_swe, s_swe = shock_metrics(swe_f, footprint=impact_zone(swe_f, impact, radius))
         res["swe_metrics"] = m_swe.to_dict()
         res["summary"]["swe"] = s_swe
+        res["sheet"]["swe"] = sheet(swe_f, impact, radii)
         res["swe_run"] = {"wall_s": swe_f.attrs.get("wall_s"),
                           "steady_time_s": swe_f.attrs.get("steady_time_s")}
     _fig_profiles(fields, swe_f, m_dpm, out / "profiles.png")
@@ -350,6 +386,18 @@ def print_table(res) -> None:
               f"{f(a['shape_factor_chi'], '6.2f')} {f(a['earth_pressure_K'], '6.2f')} "
               f"{f(a['mu_eff'], '7.3f')} {f(a['mu_law'], '7.3f')} "
               f"{f(a['residual_per_weight'], '8.3f')} {f(a['model_residual_per_weight'], '13.3f')}")
+    sh = res["sheet"]
+    print(f"the sheet on rings around the impact ({sh['rings']}): "
+          "radius, volume flux, down-slope speed, depth and share of the flux, particles" +
+          (" / shallow flow" if "swe" in sh else ""))
+    for i, d in enumerate(sh["dpm"]):
+        rows = [d] + ([sh["swe"][i]] if "swe" in sh else [])
+        print(f"  r = {d['radius_m'] * 1e3:5.1f} mm  Q " +
+              " / ".join(f"{r['volume_flux_m3_s'] * 1e6:.1f}" for r in rows) + " cm^3/s  u " +
+              " / ".join(f(r["downslope_speed_m_s"], ".3f") for r in rows) + " m/s  h " +
+              " / ".join(f(r["downslope_depth_m"] and 1e3 * r["downslope_depth_m"], ".2f")
+                         for r in rows) + " mm  down-slope share " +
+              " / ".join(f(r["downslope_flux_fraction"], ".3f") for r in rows))
     for s in res["summary"].values():
         print(s)
 

@@ -52,3 +52,25 @@ def test_budget_command_fails_loud_without_budget_fields(tmp_path, capsys):
     assert rc == 2
     err = capsys.readouterr().err
     assert "budget variables" in err and "M_xx" in err and "granjet compare" in err
+
+
+def test_sheet_rings_measure_a_radial_source():
+    # a sheet leaving (0, 0) radially at U with volume flux Q, its depth distributed over the
+    # azimuth as 1 + a cos(theta): through every ring the flux is Q and the speed U, and the
+    # down-slope sector |theta| < pi/8 carries (pi/4 + 2 a sin(pi/8)) / (2 pi) of the flux
+    from granjet.fields import make_fields
+    U, Q, a, dx = 0.5, 30e-6, 0.5, 0.2e-3
+    x = np.arange(-0.04 + dx / 2, 0.04, dx)
+    X, Y = np.meshgrid(x, x)
+    r, th = np.hypot(X, Y), np.arctan2(Y, X)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h = np.where(r > 1e-3, Q * (1 + a * np.cos(th)) / (2 * np.pi * r * U), 0.0)
+        u, v = np.where(r > 0, U * X / r, 0.0), np.where(r > 0, U * Y / r, 0.0)
+    f = make_fields(x, x, h, u, v, model="swe", inclination_deg=26.7)
+    share = (np.pi / 4 + 2 * a * np.sin(np.pi / 8)) / (2 * np.pi)
+    for ring in budget.sheet(f, (0.0, 0.0), [0.010, 0.020]):
+        # the ring's ~470 cells (width 1.5 cells at r = 10 mm) sample q = h u_r ~ 1/r and the
+        # sector edges cut through cells: errors of order one cell in 470, 0.2 %
+        assert abs(ring["volume_flux_m3_s"] / Q - 1) < 5e-3
+        assert abs(ring["downslope_speed_m_s"] / U - 1) < 1e-9
+        assert abs(ring["downslope_flux_fraction"] / share - 1) < 5e-3
