@@ -18,7 +18,7 @@ footprint out of the lowest point and the least depth (as granjet predict). Writ
                     jump band, outside) the mean of every term and each diagnostic as the ratio
                     of the region's sums; both models' metrics; per region the model's friction
                     and pressure over the particles'; both models' sheet on rings around the
-                    impact (volume flux, down-slope speed and depth)
+                    impact (volume flux, down-slope speed, depth and share of the flux)
   profiles.png      h, u, Fr of both models on the centreline and three cross-sections
   terms.png         maps of each term (x component over the local weight rho_a g)
   diagnostics.png   maps of shape factor, earth-pressure ratio, mu_eff against the law's mu,
