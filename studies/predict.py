@@ -29,9 +29,11 @@ momentum flux, swe.jet's ``impact="dissipative"``, with the calibrated law),
 ``granjet thin-friction``). The calibrated laws are laws of h / d: each case gets the law made
 of its own particles (``swe.jet.calibrated_friction`` at the run's diameter).
 Writes ``DIR/predictions.json`` and ``DIR/<case>_centreline.png``, the shallow-flow Fields to
-``CACHE/<case>_<variant>.nc`` (default ``DIR/swe``; reused unless --rerun); prints one table
+``CACHE/<case>_<variant>.nc`` (default ``DIR/swe``; reused unless --rerun or the DPM folder's
+inputs.json, config.toml, diagnostics.csv or metrics.json changed since); prints one table
 row per case and variant. --keep keeps what DIR/predictions.json already holds for the cases
-and variants not run this time (the centreline figure then draws the cached ones).
+and variants not run this time, while their DPM folder is unchanged (the centreline figure then
+draws the cached ones).
 
 example:
   granjet predict runs/quick_cmp reference/thesis-steady --out results/predict
@@ -214,10 +216,13 @@ def _fig(case, runs, path):
     return save_png(fig, path, palette=True)
 
 
-def _cached(nc: Path):
-    """A cached shallow-flow Fields; a solver's (with time): its steady, last state."""
+def _cached(nc: Path, fingerprint: str):
+    """A cached shallow-flow Fields, its steady, last state if it has a time; None when it was
+    matched to another version of the DPM folder (``studies.store.source_fingerprint``)."""
     from granjet.fields import read_fields
     sf = read_fields(nc)
+    if sf.attrs.get("matched_fingerprint") != fingerprint:
+        return None
     return sf.isel(time=-1) if "time" in sf["h"].dims else sf
 
 
@@ -247,8 +252,12 @@ def predict(paths, out: Path, variants, t_end: float, rerun: bool = False,
                               "criteria; rerun every case without --keep")
         old = prev["cases"]
         res["cases"].update(old)
+    from studies.store import source_fingerprint
     for case in cases:
         f = case["fields"]
+        # what the shallow flow is matched to: a cached run or a kept record of another
+        # version of the folder (a regenerated reference) is not reused
+        fp = source_fingerprint(case["inputs"])
         inp = json.loads((case["inputs"] / "inputs.json").read_text())
         imp = (inp["impact_x_m"], inp["impact_y_m"])
         foot = impact_zone(f, imp, 0.5 * inp["nozzle_diameter_m"])
@@ -258,13 +267,13 @@ def predict(paths, out: Path, variants, t_end: float, rerun: bool = False,
         reg_dpm = _regime(f, m_dpm)
         runs, crec = {}, {"dpm": case["metrics"], "dpm_regime": reg_dpm,
                           "dpm_spread": case["spread"], "inputs": str(case["inputs"]),
-                          "variants": {}}
+                          "fingerprint": fp, "variants": {}}
         for name in variants:
             nc = cache / f"{case['name']}_{name}.nc"
-            if nc.is_file() and not rerun:
-                sf = _cached(nc)
-            else:
+            sf = _cached(nc, fp) if nc.is_file() and not rerun else None
+            if sf is None:
                 sf, _ = run_variant(case, table[name], t_end, cell_size_per_d)
+                sf.attrs["matched_fingerprint"] = fp
                 write_netcdf(sf, nc)
             runs[name] = (sf, None)
             foot_s = impact_zone(sf, imp, 0.5 * inp["nozzle_diameter_m"])
@@ -276,12 +285,16 @@ def predict(paths, out: Path, variants, t_end: float, rerun: bool = False,
                 "wall_s": sf.attrs.get("wall_s"), "steady_time_s": sf.attrs.get("steady_time_s"),
                 "score": score(case["metrics"], case["spread"], m_swe.to_dict(), reg_dpm,
                                reg_swe, l1)}
-        if case["name"] in old:
+        if case["name"] in old and old[case["name"]].get("fingerprint") == fp:
             crec["variants"] = {**old[case["name"]]["variants"], **crec["variants"]}
             for name in crec["variants"]:
                 nc = cache / f"{case['name']}_{name}.nc"
-                if name not in runs and nc.is_file():
-                    runs[name] = (_cached(nc), None)
+                sf = _cached(nc, fp) if name not in runs and nc.is_file() else None
+                if sf is not None:
+                    runs[name] = (sf, None)
+        elif case["name"] in old:
+            print(f"--keep: {case['name']}'s kept variants were matched to another version of "
+                  f"{case['inputs']}: dropped")
         _fig(case, runs, out / f"{case['name']}_centreline.png")
         res["cases"][case["name"]] = crec
     from granjet.atomic import atomic_open

@@ -3,6 +3,8 @@ particles' 95 % half-width; regimes must agree; the centreline L1 is taken on th
 cells outside the footprint."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -51,3 +53,30 @@ def test_centreline_l1_on_the_particles_cells():
     hs2[:, xs < 0.02] = 0.0
     swe2 = make_fields(xs, y, hs2, zs, zs, **dict(kw, model="swe"))
     assert centreline_l1(dpm, swe2, 0.01, 0.021, 1e-4) == pytest.approx(0.1, rel=1e-9)
+
+
+def test_a_regenerated_folder_is_predicted_again(tmp_path):
+    # the cache and a kept record are of the folder as it was: a new version of it (here
+    # another phi, as a new realization gives) is run again and its old variants dropped
+    import json
+    import shutil
+
+    from studies.predict import predict
+    src = Path(__file__).resolve().parents[2] / "reference" / "quick-26.7deg"
+    ref = tmp_path / "quick-26.7deg"
+    shutil.copytree(src, ref)
+    out = tmp_path / "pred"
+    kw = {"t_end": 0.2, "cache": out / "swe", "cell_size_per_d": 5.0}
+    r1 = predict([ref], out, ["dissipative"], keep=True, **kw)
+    v1 = r1["cases"]["quick-26.7deg"]["variants"]["dissipative"]
+    predict([ref], out, ["jg-calibrated"], keep=True, **kw)
+    again = predict([ref], out, ["dissipative"], keep=True, **kw)["cases"]["quick-26.7deg"]
+    assert again["variants"]["dissipative"]["wall_s"] == v1["wall_s"]      # from the cache
+    assert sorted(again["variants"]) == ["dissipative", "jg-calibrated"]    # kept
+    m = json.loads((ref / "metrics.json").read_text())
+    m["phi"] = 0.9 * m["phi"]
+    (ref / "metrics.json").write_text(json.dumps(m))
+    new = predict([ref], out, ["dissipative"], keep=True, **kw)["cases"]["quick-26.7deg"]
+    assert new["variants"]["dissipative"]["wall_s"] != v1["wall_s"]        # run again
+    assert sorted(new["variants"]) == ["dissipative"]                        # old one dropped
+    assert new["fingerprint"] != again["fingerprint"]
