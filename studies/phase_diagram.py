@@ -22,7 +22,7 @@ Presets:
            on the DPM's plate and grid matched to its jet (swe.jet.from_dpm of the DPM run:
            measured flux, impact speed, jet radius, phi), run after it.
   thesis   the full study: zeta 23-29 deg every 0.5 deg x H_f 50-75 mm every 5 mm, 1 mm cells,
-           D = 15 mm; DPM at the thesis scale (preset thesis-steady: its 3 s took 14,289 s
+           D = 15 mm; DPM at the thesis scale (preset thesis-steady: its 3 s took 9,822 s
            on 2 threads of a 2-core machine, docs/thesis-reference.md; a single-threaded
            worker is 1.5-1.8x slower, the jet's measured 2-thread speed-up at t = 3 s) at the
            thesis's points (23, 26.7, 29 deg at 50 mm; 26.7 deg at 75 mm).

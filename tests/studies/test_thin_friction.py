@@ -42,9 +42,21 @@ def test_fit_recovers_a_known_law_within_its_errors_with_noise():
     assert np.all(np.abs(theta - TRUE) < 4 * se), (theta, se)
 
 
-def test_reference_without_budget_fields_fails_loud():
+def test_reference_without_budget_fields_fails_loud(tmp_path):
+    # a reference reduced before the budget variables existed
+    import shutil
+
+    from granjet.fields import read_fields, write_netcdf
+    src, old = ROOT / "reference" / "quick-26.7deg", tmp_path / "old"
+    old.mkdir()
+    for name in ("inputs.json", "metrics.json", "run.json", "config.toml", "diagnostics.csv"):
+        if (src / name).is_file():
+            shutil.copy(src / name, old / name)
+    f = read_fields(src / "fields.nc")
+    write_netcdf(f.drop_vars([v for v in f.data_vars if v.startswith(("M_", "S_", "tau_b"))]),
+                 old / "fields.nc")
     with pytest.raises(ConfigError, match="budget fields"):
-        T.sheet_cells(ROOT / "reference" / "thesis-steady")
+        T.sheet_cells(old)
     with pytest.raises(ConfigError, match="inputs.json|fields.nc"):
         T.sheet_cells(ROOT / "reference" / "closure")
 
