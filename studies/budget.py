@@ -276,9 +276,10 @@ def sheet(fields, impact_xy, radii) -> list:
     [m] and its share of the flux (the sheet's angular distribution)."""
     from compare.budget import sheet_profile
 
+    n = 16
     out = []
     for r in radii:
-        p = sheet_profile(fields, impact_xy, r, n_theta=16)
+        p = sheet_profile(fields, impact_xy, r, n_theta=n)
         q = np.array(p["flux_per_rad"])[[0, -1]]
         u = np.array(p["radial_speed_m_s"])[[0, -1]]
         h = np.array(p["depth_m"])[[0, -1]]
@@ -288,7 +289,7 @@ def sheet(fields, impact_xy, radii) -> list:
                     "downslope_speed_m_s": float((q[ok] * u[ok]).sum() / q[ok].sum())
                     if ok.any() else None,
                     "downslope_depth_m": float(np.nanmean(h)) if np.isfinite(h).any() else None,
-                    "downslope_flux_fraction": float(q.sum() * (2 * math.pi / 16)
+                    "downslope_flux_fraction": float(q.sum() * (2 * math.pi / n)
                                                      / p["volume_flux_m3_s"])
                     if p["volume_flux_m3_s"] > 0 else None})
     return out

@@ -109,7 +109,7 @@ def figure(rows, path: Path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from granjet.atomic import atomic_path
+    from compare.plots import save_png
     marks = {"teardrop": ("v", "tab:red"), "blunted": ("s", "tab:blue"), "none": ("x", "k")}
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
     for r in rows:
@@ -133,9 +133,7 @@ def figure(rows, path: Path):
     seen = dict(zip(lab, h, strict=True))
     b.legend(seen.values(), seen.keys(), fontsize=8)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
-    plt.close(fig)
+    save_png(fig, path)
 
 
 def _machine() -> dict:

@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 
+from compare.budget import NEEDED
 from granjet.fields import write_netcdf
 from studies import budget
 from tests.compare.test_budget import budget_of
@@ -44,7 +45,7 @@ def test_budget_command_fails_loud_without_budget_fields(tmp_path, capsys):
     fields, _, _, _ = budget_of(a=0.5e-3, dx=1e-3, w=2e-3)
     ref = tmp_path / "ref"
     ref.mkdir()
-    write_netcdf(fields.drop_vars([v for v in fields.data_vars if v.startswith(("M_", "S_"))]),
+    write_netcdf(fields.drop_vars([v for v in NEEDED if v != "mass_areal" and v in fields]),
                  ref / "fields.nc")
     (ref / "inputs.json").write_text(json.dumps({"impact_x_m": 0.01, "impact_y_m": 0.015,
                                                  "nozzle_diameter_m": 0.004}))

@@ -46,6 +46,7 @@ def test_reference_without_budget_fields_fails_loud(tmp_path):
     # a reference reduced before the budget variables existed
     import shutil
 
+    from compare.budget import NEEDED
     from granjet.fields import read_fields, write_netcdf
     src, old = ROOT / "reference" / "quick-26.7deg", tmp_path / "old"
     old.mkdir()
@@ -53,7 +54,7 @@ def test_reference_without_budget_fields_fails_loud(tmp_path):
         if (src / name).is_file():
             shutil.copy(src / name, old / name)
     f = read_fields(src / "fields.nc")
-    write_netcdf(f.drop_vars([v for v in f.data_vars if v.startswith(("M_", "S_", "tau_b"))]),
+    write_netcdf(f.drop_vars([v for v in NEEDED if v != "mass_areal" and v in f]),
                  old / "fields.nc")
     with pytest.raises(ConfigError, match="budget fields"):
         T.sheet_cells(old)
