@@ -181,6 +181,31 @@ def impact_zone(fields: xr.Dataset, impact_xy, jet_radius: float) -> np.ndarray:
     return ((X - impact_xy[0]) / ax) ** 2 + ((Y - impact_xy[1]) / jet_radius) ** 2 <= 1.0
 
 
+def landing_footprint(fields: xr.Dataset) -> tuple[float, float, float]:
+    """Where the particles' falling column joins the layer: the centroid ``(x, y)`` [m] and
+    the disc-equivalent radius ``sqrt(2 <r^2>)`` [m] about it (a uniform disc of radius R
+    gives R) of the column's plate-normal force on the layer, ``-f_col_z``, over the plate.
+
+    The column meets the heap under the jet, not the bare plate: its footprint is centred
+    up-slope of the jet axis's foot and wider than the column measured above the heap."""
+    if "f_col_z" not in fields:
+        raise ConfigError("fields lack f_col_z, the falling column's force on the layer: "
+                          "reduce the run's snapshots again with this version "
+                          "(compare.coarse_grain.BUDGET_FIELDS)")
+    f = fields["f_col_z"]
+    if "time" in f.dims:
+        raise ConfigError("landing_footprint needs time-averaged Fields (dims (y, x))")
+    w = np.clip(-_z(f.values), 0.0, None)
+    total = float(w.sum())
+    if not total > 0:
+        raise ConfigError("f_col_z holds no downward force of a falling column: no column "
+                          "landed in these fields")
+    X, Y = np.meshgrid(fields["x"].values, fields["y"].values)
+    xc, yc = float((w * X).sum() / total), float((w * Y).sum() / total)
+    r2 = float((w * ((X - xc) ** 2 + (Y - yc) ** 2)).sum() / total)
+    return xc, yc, math.sqrt(2.0 * r2)
+
+
 def regions(fields: xr.Dataset, region_mask, impact_mask, band_m: float) -> dict:
     """The budget's regions, as masks over the flowing cells: ``impact`` (the jet's footprint),
     ``sheet`` (the enclosed supercritical region outside the footprint), ``jump`` (the cells

@@ -26,8 +26,12 @@ DPM chute flows), ``dissipative`` (the impact with Coulomb friction on the jet's
 momentum flux, swe.jet's ``impact="dissipative"``, with the calibrated law),
 ``dissipative-illustrative`` (the same impact with the hand-picked friction),
 ``dissipative-thin`` (the same impact with the law refitted to a jet's thin sheet,
-``granjet thin-friction``). The calibrated laws are laws of h / d: each case gets the law made
-of its own particles (``swe.jet.calibrated_friction`` at the run's diameter).
+``granjet thin-friction``), ``dissipative-thin-landing`` (``dissipative-thin`` with the sheet
+supplied where the particles' falling column joins the layer: the centroid and disc-equivalent
+radius of the column's force on it, compare.budget.landing_footprint, instead of the jet axis's
+foot on the plate and the column's radius above the heap). The calibrated laws are laws of
+h / d: each case gets the law made of its own particles (``swe.jet.calibrated_friction`` at
+the run's diameter).
 Writes ``DIR/predictions.json`` and ``DIR/<case>_centreline.png``, the shallow-flow Fields to
 ``CACHE/<case>_<variant>.nc`` (default ``DIR/swe``; reused unless --rerun or the DPM folder's
 inputs.json, config.toml, diagnostics.csv or metrics.json changed since); prints one table
@@ -71,12 +75,15 @@ def _variants():
          "dissipative": dict(friction="closure", impact="dissipative"),
          "dissipative-illustrative": dict(friction=J.ILLUSTRATIVE_FRICTION,
                                           impact="dissipative"),
-         "dissipative-thin": dict(friction="thin", impact="dissipative")}
+         "dissipative-thin": dict(friction="thin", impact="dissipative"),
+         # the impact supplied where the particles' column joins the layer (run_variant)
+         "dissipative-thin-landing": dict(friction="thin", impact="dissipative",
+                                          footprint="landing")}
     return v
 
 
 VARIANT_NAMES = ("jg-illustrative", "jg-calibrated", "dissipative", "dissipative-illustrative",
-                 "dissipative-thin")
+                 "dissipative-thin", "dissipative-thin-landing")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -135,6 +142,11 @@ def run_variant(case: dict, kw: dict, t_end: float, cell_size_per_d: float | Non
     f = case["fields"]
     dx = (float(f["x"].values[1] - f["x"].values[0]) if cell_size_per_d is None
           else cell_size_per_d * float(f.attrs["particle_diameter_m"]))
+    kw = dict(kw)
+    if kw.pop("footprint", "column") == "landing":
+        from compare.budget import landing_footprint
+        xc, yc, r = landing_footprint(f)
+        kw.update(impact_x=xc, impact_y=yc, impact_radius=r)
     sc = swe.from_dpm(case["inputs"], phi=float(f.attrs["phi"]), cell_size_m=dx, **kw)
     t0 = time.perf_counter()
     sol = sc.solve(t_end, n_out=1, steady_tol=0.02, steady_interval=0.1, progress=False,
@@ -239,6 +251,14 @@ def predict(paths, out: Path, variants, t_end: float, rerun: bool = False,
         raise ConfigError(f"variants {unknown} are not available in this installation's swe "
                           f"(have {sorted(table)})")
     cases = [load_dpm(p) for p in paths]     # all inputs checked before any run
+    if any(table[v].get("footprint") == "landing" for v in variants):
+        from compare.budget import landing_footprint
+        for case in cases:
+            try:
+                landing_footprint(case["fields"])
+            except ConfigError as e:
+                raise ConfigError(f"DPM = {case['name']!r}: the landing variant needs its "
+                                  f"column's footprint: {e}") from None
     out.mkdir(parents=True, exist_ok=True)
     cache = out / "swe" if cache is None else Path(cache)
     cache.mkdir(parents=True, exist_ok=True)

@@ -565,7 +565,9 @@ def prediction_section(pred_dir=PREDICTION_DIR) -> list:
              "<code>dissipative</code> (the impact with Coulomb friction on the jet's normal "
              "momentum, calibrated friction), <code>dissipative-illustrative</code> (the same "
              "impact, the hand-picked friction), <code>dissipative-thin</code> (the same impact, "
-             "the law refitted to the quick 26.7 deg jet's thin sheet); the calibrated laws are "
+             "the law refitted to the quick 26.7 deg jet's thin sheet), "
+             "<code>dissipative-thin-landing</code> (the same, the sheet supplied where the "
+             "particles' column joins the layer); the calibrated laws are "
              "made of each case's own particles (docs/swe.md sections 7-8). n/a: neither model "
              "has an enclosed region.</p>",
              f"<table><tr>{h}</tr>{b}</table>"]

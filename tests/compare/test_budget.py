@@ -254,3 +254,31 @@ def test_phi_auto_refuses_snapshots_without_contacts():
     with pytest.raises(PhiEstimationError, match="contact forces"):
         depth_fields(raw, z_extent=0.05, phi="auto", phi_box=(0.0, 0.1, 0.0, 0.01))
     assert depth_fields(raw, z_extent=0.05, phi=PHI).attrs["phi"] == PHI
+
+
+def test_landing_footprint_of_a_disc():
+    # a uniform disc of radius R about an off-grid centre: centroid and sqrt(2 <r^2>) = R,
+    # to the cell sampling (the cells whose centres fall inside R lie between the discs of
+    # R -+ half a cell diagonal)
+    from compare.budget import landing_footprint
+    from granjet.fields import make_fields
+
+    dx = 2.5e-4
+    x = np.arange(0.0, 0.04, dx) + dx / 2
+    y = np.arange(0.0, 0.03, dx) + dx / 2
+    X, Y = np.meshgrid(x, y)
+    xc, yc, R = 0.01712, 0.01493, 0.006
+    fz = np.where(np.hypot(X - xc, Y - yc) <= R, -500.0, 0.0)
+    fz[0, 0] = 40.0                                 # an upward speck is not the column's force
+    z = np.zeros_like(fz)
+    f = make_fields(x, y, z + 1e-3, z, z, model="dpm", inclination_deg=26.7,
+                    fall_height_m=0.05, nozzle_diameter_m=0.015, g=9.81)
+    f["f_col_z"] = (("y", "x"), fz)
+    gx, gy, gr = landing_footprint(f)
+    assert abs(gx - xc) <= dx / 2 and abs(gy - yc) <= dx / 2
+    assert abs(gr - R) <= dx / math.sqrt(2)
+    with pytest.raises(ConfigError, match="f_col_z"):
+        landing_footprint(f.drop_vars("f_col_z"))
+    f["f_col_z"] = (("y", "x"), np.abs(fz))         # no downward force: no column landed
+    with pytest.raises(ConfigError, match="no downward force"):
+        landing_footprint(f)

@@ -80,3 +80,30 @@ def test_a_regenerated_folder_is_predicted_again(tmp_path):
     assert new["variants"]["dissipative"]["wall_s"] != v1["wall_s"]        # run again
     assert sorted(new["variants"]) == ["dissipative"]                        # old one dropped
     assert new["fingerprint"] != again["fingerprint"]
+
+
+def test_landing_variant_supplies_the_sheet_at_the_column_footprint(tmp_path):
+    import shutil
+
+    from compare.budget import landing_footprint
+    from granjet.errors import ConfigError
+    from granjet.fields import read_fields, write_netcdf
+    from studies.predict import _variants, load_dpm, predict, run_variant
+    ref = Path(__file__).resolve().parents[2] / "reference" / "quick-26.7deg"
+    case = load_dpm(ref)
+    xc, yc, r = landing_footprint(case["fields"])
+    out, _ = run_variant(case, _variants()["dissipative-thin-landing"], 0.1, 2.5)
+    assert out.attrs["impingement_x_m"] == pytest.approx(xc)
+    assert out.attrs["impingement_y_m"] == pytest.approx(yc)
+    assert out.attrs["impact_radius_m"] == pytest.approx(r)
+    # without the column's force in the fields the variant fails before any run
+    bad = tmp_path / "quick-26.7deg"
+    shutil.copytree(ref, bad)
+    f = read_fields(bad / "fields.nc")
+    write_netcdf(f.drop_vars([k for k in f.data_vars if k.startswith("f_col")]),
+                 bad / "fields.nc")
+    pred = tmp_path / "pred"
+    with pytest.raises(ConfigError, match="landing variant"):
+        predict([bad], pred, ["dissipative", "dissipative-thin-landing"], t_end=0.005,
+                cell_size_per_d=5.0)
+    assert not (pred / "swe").exists() or not any((pred / "swe").iterdir())
