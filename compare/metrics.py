@@ -389,7 +389,8 @@ def _no_region(model, h_wet, xs, ys):
 def shock_metrics(fields: xr.Dataset, *, stagnation=None, y_center=None, h_wet=None,
                   time=None, jump_x_range=None, steady_box=THESIS_STEADY_BOX,
                   end_fraction: float = 0.9, teardrop_ratio: float = 0.5,
-                  flat_tol: float = 0.05, froude_level: float = 1.0, footprint=None):
+                  flat_tol: float = 0.05, froude_level: float = 1.0, footprint=None,
+                  min_jump_fraction: float = 0.0):
     """Measure the enclosed region of a Fields Dataset. Returns ``(ShockMetrics, summary_str)``.
 
     stagnation: (x, y) [m] to override :func:`stagnation_point`. y_center: centreline [m].
@@ -405,6 +406,9 @@ def shock_metrics(fields: xr.Dataset, *, stagnation=None, y_center=None, h_wet=N
         compare.budget.impact_zone), left out of the searches for the lowest point and the
         least depth: the impact's own structure there (a shallow-flow model's supply annulus,
         the particles' heap under the jet) is not the sheet's floor.
+    min_jump_fraction: the maximum width is taken over the sections whose depth jump (crest
+        minus floor, the lower of the two sides) is at least this fraction of the region's
+        mean jump height ``jump_height_m``, in [0, 1] (0: every section with a jump position).
     froude_level: the region is the connected ``Fr > froude_level`` component and its extent
         is read on that contour, >= 1 (1: the Fr = 1 line; above 1 for a shock whose
         surroundings are supercritical, Johnson & Gray's teardrop, where Fr = 1 lies outside
@@ -414,6 +418,7 @@ def shock_metrics(fields: xr.Dataset, *, stagnation=None, y_center=None, h_wet=N
     check_range("teardrop_ratio", teardrop_ratio, 0.0, 1.0, lo_open=True, hi_open=True)
     check_range("flat_tol", flat_tol, 0.0, 1.0, hi_open=True)
     check_range("froude_level", froude_level, 1.0, None)
+    check_range("min_jump_fraction", min_jump_fraction, 0.0, 1.0)
     f = _select_time(validate_fields(fields), time)
     if f.sizes["x"] < 3 or f.sizes["y"] < 3:
         raise ValueError(f"shock_metrics needs >= 3 cells along x and y, got {f.sizes['x']} x "
@@ -440,7 +445,6 @@ def shock_metrics(fields: xr.Dataset, *, stagnation=None, y_center=None, h_wet=N
     reach = max(3, int(round(0.25 * width_fr1 / dy)))
     jumps = _depth_jumps(hd, mask, edges, y, jc, reach)
     widths = jumps[:, 1] - jumps[:, 0]
-    kmax = int(np.nanargmax(widths)) if np.isfinite(widths).any() else int(np.argmax(w_fr))
     if jump_x_range is None:
         jump_x_range = (xs + 0.25 * (x_end - xs), xs + 0.75 * (x_end - xs))
     jx = (float(jump_x_range[0]), float(jump_x_range[1]))
@@ -450,6 +454,12 @@ def shock_metrics(fields: xr.Dataset, *, stagnation=None, y_center=None, h_wet=N
     ok = np.isfinite(h1) & np.isfinite(h2) & (h1 > 0)
     jump_ratio = float(np.mean(h2[ok] / h1[ok])) if ok.any() else np.nan
     jump_height = float(np.mean(h2[ok] - h1[ok])) if ok.any() else np.nan
+    if min_jump_fraction > 0 and np.isfinite(jump_height):
+        # a section counts for the widest only where its jump (the lower side's rise) is
+        # a jump, not a bump in the closing tail of the region
+        rise = np.fmin(jumps[:, 3] - jumps[:, 2], jumps[:, 5] - jumps[:, 4])
+        widths = np.where(rise >= min_jump_fraction * jump_height, widths, np.nan)
+    kmax = int(np.nanargmax(widths)) if np.isfinite(widths).any() else int(np.argmax(w_fr))
     search = mask if footprint is None else mask & ~np.asarray(footprint, bool)
     lowest_x, h_lowest = _lowest_on_centreline(h, wet, search, x, jc, xs, jump_height, flat_tol)
     hin = np.where(search & wet, h, np.nan)

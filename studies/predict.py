@@ -64,6 +64,11 @@ ERR_FACTOR = 2.0
 """... or this many of the particles' 95 % half-widths, whichever is wider."""
 PROFILE_TOL = 0.20
 """L1 tolerance of the centreline depth profile outside the jet's footprint [1]."""
+JUMP_FRACTION = 0.5
+"""Besides the scored maximum width, predictions.json records both models' widest section
+among those whose depth jump is at least this fraction of the region's mean jump height
+(compare.metrics.shock_metrics' ``min_jump_fraction``; unscored): at the thesis's scale the
+particles' widest section is otherwise a 0.1-0.3 d bump in the region's closing tail."""
 
 
 def _variants():
@@ -228,6 +233,12 @@ def _fig(case, runs, path):
     return save_png(fig, path, palette=True)
 
 
+def _width_jumps(m) -> dict:
+    """The widest section among real jumps (:data:`JUMP_FRACTION`): width and x [m]."""
+    return ({"fraction": JUMP_FRACTION, "max_width_m": m.max_width_m,
+             "max_width_x_m": m.max_width_x_m} if m.found else None)
+
+
 def _cached(nc: Path, fingerprint: str):
     """A cached shallow-flow Fields, its steady, last state if it has a time; None when it was
     matched to another version of the DPM folder (``studies.store.source_fingerprint``)."""
@@ -283,11 +294,13 @@ def predict(paths, out: Path, variants, t_end: float, rerun: bool = False,
         foot = impact_zone(f, imp, 0.5 * inp["nozzle_diameter_m"])
         m_dpm = shock_metrics(f, footprint=foot)[0]
         case["metrics"] = m_dpm.to_dict()
+        wj = shock_metrics(f, footprint=foot, min_jump_fraction=JUMP_FRACTION)[0]
         x_from = float(np.max(np.where(foot.any(axis=0), f["x"].values, -np.inf)))
         reg_dpm = _regime(f, m_dpm)
         runs, crec = {}, {"dpm": case["metrics"], "dpm_regime": reg_dpm,
                           "dpm_spread": case["spread"], "inputs": str(case["inputs"]),
-                          "fingerprint": fp, "variants": {}}
+                          "fingerprint": fp, "variants": {},
+                          "dpm_max_width_jumps": _width_jumps(wj)}
         for name in variants:
             nc = cache / f"{case['name']}_{name}.nc"
             sf = _cached(nc, fp) if nc.is_file() and not rerun else None
@@ -298,10 +311,12 @@ def predict(paths, out: Path, variants, t_end: float, rerun: bool = False,
             runs[name] = (sf, None)
             foot_s = impact_zone(sf, imp, 0.5 * inp["nozzle_diameter_m"])
             m_swe = shock_metrics(sf, footprint=foot_s)[0]
+            wj_s = shock_metrics(sf, footprint=foot_s, min_jump_fraction=JUMP_FRACTION)[0]
             l1 = centreline_l1(f, sf, float(imp[1]), x_from, wet_depth(f))
             reg_swe = _regime(sf, m_swe)
             crec["variants"][name] = {
                 "metrics": m_swe.to_dict(), "regime": reg_swe,
+                "max_width_jumps": _width_jumps(wj_s),
                 "wall_s": sf.attrs.get("wall_s"), "steady_time_s": sf.attrs.get("steady_time_s"),
                 "score": score(case["metrics"], case["spread"], m_swe.to_dict(), reg_dpm,
                                reg_swe, l1)}

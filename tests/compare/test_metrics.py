@@ -295,3 +295,27 @@ def test_footprint_is_left_out_of_the_lowest_point_and_the_least_depth():
     m, _ = shock_metrics(g, footprint=hole)
     assert m.h_min_m == pytest.approx(s["h_min"], rel=1e-3)
     assert abs(m.lowest_x_m - s["xm"]) <= s["dx"]
+
+
+def test_widest_section_among_real_jumps():
+    # the ellipse's jump, and in the region's tail (x > x0 + 0.8 L) a bump of 5 % of its height
+    # 0.3 B further out: every section's width still has a jump position, so the widest is the
+    # bump's (2.6 B at most) unless sections need half the region's mean jump height
+    f, s = region_fields("ellipse")
+    X, Y, B, dx = s["X"], s["Y"], s["B"], s["dx"]
+    x_tail = s["x0"] + 0.8 * s["L"]
+    tail = np.greater(X, x_tail)
+    bump = s["h0"] + 0.05 * (s["h_out"] - s["h0"]) * np.clip(
+        (np.abs(Y - s["yc"]) - 1.3 * B) / s["dj"] + 0.5, 0.0, 1.0)
+    f["h"] = (("y", "x"), np.where(tail, bump, s["h"]), f["h"].attrs)
+    every = shock_metrics(f, steady_box=BOX)[0]
+    assert every.max_width_x_m > x_tail
+    assert every.max_width_m > 2 * B + 4 * dx
+    strong = shock_metrics(f, steady_box=BOX, min_jump_fraction=0.5)[0]
+    assert abs(strong.max_width_m - 2 * B) <= 2 * dx
+    assert strong.max_width_x_m < x_tail
+    # the option leaves the rest of the region's measures alone
+    for k in ("length_m", "h_min_m", "jump_height_m", "width_fr1_m", "stagnation_x_m"):
+        assert getattr(strong, k) == getattr(every, k)
+    with pytest.raises(ConfigError, match="min_jump_fraction"):
+        shock_metrics(f, min_jump_fraction=1.5)
