@@ -641,6 +641,65 @@ def coarse_grain(snap: dict, grid: CGGrid, params: CGParams = CGParams(), *,
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
+def kernel_params(fields: xr.Dataset) -> CGParams:
+    """The in-plane kernel a DPM Fields Dataset was coarse-grained with (its attrs ``kernel``,
+    ``width_m``, ``cutoff_m``, as :func:`depth_fields` writes them)."""
+    missing = [k for k in ("kernel", "width_m") if k not in fields.attrs]
+    if missing:
+        raise ConfigError(f"fields lack the coarse-graining attrs {missing}: not a DPM "
+                          "reduction of compare.coarse_grain")
+    w = float(fields.attrs["width_m"])
+    kind = str(fields.attrs["kernel"])
+    if kind == "gaussian":
+        return CGParams(width=w, kernel=kind,
+                        cutoff_factor=float(fields.attrs.get("cutoff_m", 3.0 * w)) / w)
+    return CGParams(width=w, kernel=kind)
+
+
+def through_kernel(fields: xr.Dataset, params: CGParams) -> xr.Dataset:
+    """A depth field seen as the particles' coarse-graining sees it: the areal quantities
+    h, h u, h v of ``fields`` (a shallow flow's, on any uniform grid) convolved in the plane
+    with the kernel of ``params`` (its 2-D weight sampled on the grid's cells within the
+    cutoff and normalised to a unit sum, so the plate's h and hu are conserved but for what
+    the kernel carries off its edges), then u = (hu)~ / h~, as :func:`depth_fields` derives the
+    particles' u from their smoothed momentum and mass, and Fr from those. Cells with no
+    depth within the kernel stay dry (h = 0, u NaN). The other variables are dropped."""
+    from scipy import ndimage
+
+    if "time" in fields["h"].dims:
+        raise ConfigError("through_kernel needs a Fields Dataset of one time (dims (y, x))")
+    x, y = fields["x"].values, fields["y"].values
+    dx, dy = float(x[1] - x[0]), float(y[1] - y[0])
+    c = params.cutoff
+    kx = np.arange(-int(c // dx), int(c // dx) + 1) * dx
+    ky = np.arange(-int(c // dy), int(c // dy) + 1) * dy
+    r = np.hypot(*np.meshgrid(kx, ky))
+    ker = np.where(r <= c, params.weight(r, 2), 0.0)
+    ker /= ker.sum()
+    h = np.nan_to_num(np.asarray(fields["h"].values, float))
+    u = np.nan_to_num(np.asarray(fields["u"].values, float))
+    v = np.nan_to_num(np.asarray(fields["v"].values, float))
+
+    def smooth(a):
+        return ndimage.convolve(a, ker, mode="constant", cval=0.0)
+
+    hs, qx, qy = smooth(h), smooth(h * u), smooth(h * v)
+    wet = hs > 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        us = np.where(wet, qx / hs, np.nan)
+        vs = np.where(wet, qy / hs, np.nan)
+    a = fields.attrs
+    attrs = {k: a[k] for k in a if k not in ("model", "inclination_deg", "g", "fall_height_m",
+                                             "nozzle_diameter_m")}
+    attrs.update(kernel=params.kernel, width_m=params.width, cutoff_m=params.cutoff,
+                 through_kernel="h, hu, hv convolved with the particles' in-plane kernel")
+    return make_fields(x, y, np.where(wet, hs, 0.0), us, vs, model=str(a["model"]),
+                       inclination_deg=float(a["inclination_deg"]),
+                       fall_height_m=float(a.get("fall_height_m", np.nan)),
+                       nozzle_diameter_m=float(a.get("nozzle_diameter_m", np.nan)),
+                       g=float(a.get("g", 9.81)), attrs=attrs)
+
+
 def time_average(raws: list) -> xr.Dataset:
     """Mean of raw CG Datasets over snapshots (linear sums, so derived fields stay consistent)."""
     if not raws:

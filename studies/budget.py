@@ -10,8 +10,10 @@ depth-averaged momentum equations is evaluated on the particles' own coarse-grai
 (compare.budget), beside the shallow-flow model's version of the three it assumes (shape factor
 1, hydrostatic pressure with K = 1, the friction law at the particles' h and Fr), and the
 matched shallow-flow jet (``swe.from_dpm``: the run's flux, impact point, impact speed, jet
-radius and phi) is run on the same grid for the profiles; both models' metrics leave the jet's
-footprint out of the lowest point and the least depth (as granjet predict). Writes to DIR (default
+radius and phi) is run on the same grid for the profiles; its fields are seen through the
+particles' coarse-graining kernel (compare.coarse_grain.through_kernel, as granjet predict) and
+both models' metrics leave the jet's footprint out of the lowest point and the least depth.
+Writes to DIR (default
 ``RUN_OR_REFERENCE/budget``), each file atomically:
 
   budget.json       per region (impact footprint, the sheet inside the enclosed region, the
@@ -335,6 +337,10 @@ def run(args) -> dict:
             write_netcdf(swe_f, cached)
     if swe_f is not None and "time" in swe_f["h"].dims:
         swe_f = swe_f.isel(time=-1)
+    if swe_f is not None:
+        # seen as the particles are: through the kernel their fields were made with
+        from compare.coarse_grain import kernel_params, through_kernel
+        swe_f = through_kernel(swe_f, kernel_params(fields))
     b, masks, means = evaluate(fields, law, impact_xy=impact, jet_radius=radius,
                                band_m=BAND_PER_D * d)
     from compare.budget import impact_zone

@@ -8,10 +8,13 @@ DPM: a ``granjet compare`` output folder (``dpm_fields.nc``, ``metrics.json`` wi
 windows' spread; its ``source_run`` holds the run's inputs) or a reference folder
 (``fields.nc``, ``metrics.json``, ``inputs.json``). For each, each variant's matched shallow
 flow (``swe.from_dpm``: the run's flux, impact point, impact speed, jet radius, phi, plate) is
-run on the DPM Fields' grid to steady state, measured with the same compare.metrics functions
-(the same stagnation rule: the foot of the neutral streamline; the lowest point and the least
-depth searched outside the jet's footprint, where the particles hold a heap and the shallow
-flow its supply annulus) and scored:
+run on the DPM Fields' grid to steady state, seen through the particles' coarse-graining
+kernel (its h, hu, hv convolved with the kernel the DPM Fields were made with,
+compare.coarse_grain.through_kernel: a 2.5 mm Gaussian smooths a jump over ~6 mm, wider than
+the shallow flow's), measured with the same compare.metrics functions (the same stagnation
+rule: the foot of the neutral streamline; the lowest point and the least depth searched
+outside the jet's footprint, where the particles hold a heap and the shallow flow its supply
+annulus) and scored:
 
 * region length (stagnation to the lowest point), maximum width, minimum depth, x of the lowest
   point, the steady-box depth: within 15 % of the particles' value or within twice its error
@@ -262,6 +265,9 @@ def predict(paths, out: Path, variants, t_end: float, rerun: bool = False,
         raise ConfigError(f"variants {unknown} are not available in this installation's swe "
                           f"(have {sorted(table)})")
     cases = [load_dpm(p) for p in paths]     # all inputs checked before any run
+    from compare.coarse_grain import kernel_params, through_kernel
+    for case in cases:
+        case["kernel"] = kernel_params(case["fields"])
     if any(table[v].get("footprint") == "landing" for v in variants):
         from compare.budget import landing_footprint
         for case in cases:
@@ -274,7 +280,9 @@ def predict(paths, out: Path, variants, t_end: float, rerun: bool = False,
     cache = out / "swe" if cache is None else Path(cache)
     cache.mkdir(parents=True, exist_ok=True)
     res = {"criteria": {"scored": list(SCORED), "rel_tol": REL_TOL, "err_factor": ERR_FACTOR,
-                        "profile_l1_tol": PROFILE_TOL}, "cases": {}}
+                        "profile_l1_tol": PROFILE_TOL,
+                        "shallow_flow_seen": "through each case's coarse-graining kernel"},
+           "cases": {}}
     old = {}
     if keep and (out / "predictions.json").is_file():
         prev = json.loads((out / "predictions.json").read_text())
@@ -308,14 +316,19 @@ def predict(paths, out: Path, variants, t_end: float, rerun: bool = False,
                 sf, _ = run_variant(case, table[name], t_end, cell_size_per_d)
                 sf.attrs["matched_fingerprint"] = fp
                 write_netcdf(sf, nc)
+            raw = sf
+            # measured as the particles are: through the kernel their fields were made with
+            sf = through_kernel(raw, case["kernel"])
             runs[name] = (sf, None)
             foot_s = impact_zone(sf, imp, 0.5 * inp["nozzle_diameter_m"])
             m_swe = shock_metrics(sf, footprint=foot_s)[0]
             wj_s = shock_metrics(sf, footprint=foot_s, min_jump_fraction=JUMP_FRACTION)[0]
+            m_raw = shock_metrics(raw, footprint=foot_s)[0]
             l1 = centreline_l1(f, sf, float(imp[1]), x_from, wet_depth(f))
             reg_swe = _regime(sf, m_swe)
             crec["variants"][name] = {
                 "metrics": m_swe.to_dict(), "regime": reg_swe,
+                "metrics_unsmoothed": m_raw.to_dict(), "regime_unsmoothed": _regime(raw, m_raw),
                 "max_width_jumps": _width_jumps(wj_s),
                 "wall_s": sf.attrs.get("wall_s"), "steady_time_s": sf.attrs.get("steady_time_s"),
                 "score": score(case["metrics"], case["spread"], m_swe.to_dict(), reg_dpm,
@@ -326,7 +339,7 @@ def predict(paths, out: Path, variants, t_end: float, rerun: bool = False,
                 nc = cache / f"{case['name']}_{name}.nc"
                 sf = _cached(nc, fp) if name not in runs and nc.is_file() else None
                 if sf is not None:
-                    runs[name] = (sf, None)
+                    runs[name] = (through_kernel(sf, case["kernel"]), None)
         elif case["name"] in old:
             print(f"--keep: {case['name']}'s kept variants were matched to another version of "
                   f"{case['inputs']}: dropped")

@@ -61,7 +61,7 @@ def test_a_regenerated_folder_is_predicted_again(tmp_path):
     import json
     import shutil
 
-    from studies.predict import predict
+    from studies.predict import load_dpm, predict
     src = Path(__file__).resolve().parents[2] / "reference" / "quick-26.7deg"
     ref = tmp_path / "quick-26.7deg"
     shutil.copytree(src, ref)
@@ -69,6 +69,22 @@ def test_a_regenerated_folder_is_predicted_again(tmp_path):
     kw = {"t_end": 0.2, "cache": out / "swe", "cell_size_per_d": 5.0}
     r1 = predict([ref], out, ["dissipative"], keep=True, **kw)
     v1 = r1["cases"]["quick-26.7deg"]["variants"]["dissipative"]
+    # scored as the particles are measured: the run seen through their coarse-graining kernel
+    from compare.budget import impact_zone
+    from compare.coarse_grain import kernel_params, through_kernel
+    from compare.metrics import shock_metrics
+    from granjet.fields import read_fields
+    case = load_dpm(ref)
+    raw = read_fields(out / "swe" / "quick-26.7deg_dissipative.nc")
+    raw = raw.isel(time=-1) if "time" in raw["h"].dims else raw
+    seen = through_kernel(raw, kernel_params(case["fields"]))
+    inp = json.loads((ref / "inputs.json").read_text())
+    foot = impact_zone(seen, (inp["impact_x_m"], inp["impact_y_m"]),
+                       0.5 * inp["nozzle_diameter_m"])
+    assert v1["metrics"] == json.loads(json.dumps(shock_metrics(seen, footprint=foot)[0]
+                                                  .to_dict(), default=float))
+    assert float(seen["h"].max()) < float(raw["h"].max())     # the kernel smooths the peak
+    assert "metrics_unsmoothed" in v1
     predict([ref], out, ["jg-calibrated"], keep=True, **kw)
     again = predict([ref], out, ["dissipative"], keep=True, **kw)["cases"]["quick-26.7deg"]
     assert again["variants"]["dissipative"]["wall_s"] == v1["wall_s"]      # from the cache
