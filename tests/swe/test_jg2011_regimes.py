@@ -7,6 +7,7 @@ and asks for the class and for the sizes within a factor 2 of theirs: a qualitat
 the regime is theirs, not a fit."""
 import math
 
+import numpy as np
 import pytest
 
 import swe
@@ -38,7 +39,7 @@ def test_jg2011_teardrop_sizes_are_johnson_and_grays_within_a_factor_two(teardro
     # jump (the stationary-jump relation, docs/design.md section 2)
     r7 = 0.5 * JG2011["depth_outside_m"] / JG2011["depth_inside_m"]
     f = teardrop_case[0].fields.isel(time=-1)
-    jc = int(abs(f.y - m.stagnation_y_m).argmin())
+    jc = int(np.argmin(np.abs(f.y.values - m.stagnation_y_m)))
     row = f.Fr.values[jc]
     xs = f.x.values
     inside = (xs > m.stagnation_x_m + 0.25 * m.length_end_m) & \
