@@ -110,8 +110,35 @@ def _matched_inflow(match, sc) -> dict:
             "phi": float(a["phi"])}
 
 
+def _dpm_kernel(match, root):
+    """The coarse-graining kernel of the DPM fields a matched case is compared with: its
+    partner's ``ROOT/cases/<id>/fields.nc`` or the matched folder's ``fields.nc`` (a reference
+    folder); compare's default kernel for a run directory not yet reduced (what
+    ``granjet compare`` would use)."""
+    from compare.coarse_grain import CGParams, kernel_params
+    from granjet.fields import read_fields
+
+    info = match[2]
+    path = (Path(root) / "cases" / info["dpm_case_id"] / "fields.nc" if "dpm_case_id" in info
+            else Path(info["run_dir"]) / "fields.nc")
+    return kernel_params(read_fields(path)) if path.is_file() else CGParams()
+
+
+def _seen(fields, kernel):
+    """A matched case's last state seen through its DPM's kernel (dims (time=1, y, x)), or
+    the last state itself for a case matched to nothing."""
+    from compare.coarse_grain import through_kernel
+
+    last = fields.isel(time=-1)
+    if kernel is None:
+        return fields.isel(time=[-1])
+    return through_kernel(last, kernel).expand_dims(time=[float(last["time"])])
+
+
 def run_swe_case(case: SweCase, root) -> dict:
-    """Run a shallow-flow case to its steady state, write fields.nc and metrics.json."""
+    """Run a shallow-flow case to its steady state, write fields.nc (its own fields) and
+    metrics.json; a case matched to a DPM jet is measured as the particles are, through the
+    kernel of their coarse-graining (compare.coarse_grain.through_kernel)."""
     from compare.metrics import grid_spread, regime, shock_metrics
     from granjet.fields import write_netcdf
 
@@ -121,14 +148,16 @@ def run_swe_case(case: SweCase, root) -> dict:
     threads = set_threads(1)
     t0 = time.perf_counter()
     match = resolve_match(case, root) if case.matched_to else None
+    kernel = _dpm_kernel(match, root) if match else None
     sc, sol = _solve_swe(case, case.cell_size_m, match)
     fields = sol.fields.isel(time=[-1])
-    m, s = shock_metrics(fields)
-    reg = regime(fields, m)
+    seen = _seen(sol.fields, kernel)
+    m, s = shock_metrics(seen)
+    reg = regime(seen, m)
     errors, coarse = None, None
     if case.convergence:
         _, sol2 = _solve_swe(case, 2 * case.cell_size_m, match)
-        coarse = shock_metrics(sol2.fields.isel(time=[-1]))[0]
+        coarse = shock_metrics(_seen(sol2.fields, kernel))[0]
         errors = grid_spread(m, coarse)
     write_netcdf(fields, d / "fields.nc")
     rec = _record(case, m, reg, time.perf_counter() - t0, case.nozzle_diameter_m, errors, {
@@ -139,6 +168,8 @@ def run_swe_case(case: SweCase, root) -> dict:
         "threads": threads, "volume_flux_m3_s": float(sc.volume_flux),
         "impact_speed_m_s": float(sc.impact_speed), "jet_radius_m": float(sc.jet_radius),
         "matched_to": _matched_record(match, sc), **_matched_inflow(match, sc),
+        "measured_through_kernel": ({"kernel": kernel.kernel, "width_m": kernel.width,
+                                     "cutoff_m": kernel.cutoff} if kernel else None),
         "cell_updates_per_s": float(sol.cell_updates_per_s)})
     write_json(rec, d / "metrics.json")
     return rec

@@ -75,6 +75,17 @@ def test_paired_case_reads_its_partners_measured_flux(tmp_path):
     assert rec["volume_flux_m3_s"] < 0.5 * swe.funnel_volume_flux(0.012, 0.55)
     on_disk = json.loads((S.case_dir(tmp_path, comp) / "metrics.json").read_text())
     assert on_disk["matched_to"] == json.loads(json.dumps(m))
+    # measured as the particles are: through the kernel a reduction of the partner would use
+    # (compare's default: it has no fields.nc yet), fields.nc keeping the shallow flow's own
+    from compare.coarse_grain import CGParams, through_kernel
+    from compare.metrics import shock_metrics
+    from granjet.fields import read_fields
+    k = CGParams()
+    assert rec["measured_through_kernel"] == {"kernel": k.kernel, "width_m": k.width,
+                                              "cutoff_m": k.cutoff}
+    raw = read_fields(S.case_dir(tmp_path, comp) / "fields.nc")
+    seen = shock_metrics(through_kernel(raw.isel(time=-1), k))[0].to_dict()
+    assert on_disk["metrics"] == json.loads(json.dumps(seen, default=float))
 
 
 def test_tiny_sweep_runs_the_partner_after_its_dpm_case(tmp_path):
