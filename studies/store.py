@@ -8,7 +8,8 @@ carries this :data:`SCHEMA` and the same config and ``fields.nc`` opens
 resumes from its own checkpoint if its ``run/config.toml`` is the same configuration).
 A shallow-flow case matched to a DPM folder (``SweCase.matched_to``, a run or reference folder)
 also records that folder's :func:`source_fingerprint`: regenerating the folder makes the case
-*broken*, so a rerun matches the jet as the folder now has it.
+*broken*, so a rerun matches the jet as the folder now has it; one whose record does not say
+it was measured through the particles' kernel (``measured_through_kernel``) is broken too.
 A failed case leaves ``error.json`` beside them.
 """
 from __future__ import annotations
@@ -84,6 +85,9 @@ def case_status(root, case) -> str:
     rec = read_metrics(d / "metrics.json")
     if (rec is None or rec.get("schema") != SCHEMA or rec.get("status") != "done"
             or rec.get("config") != case_config(case)):
+        return "broken"
+    # matched to a DPM jet: measured through the particles' kernel (an older record is not)
+    if getattr(case, "matched_to", None) and "measured_through_kernel" not in rec:
         return "broken"
     # matched to a folder: done only for the jet as the folder has it now
     if (getattr(case, "matched_to", None) and partner_id(case) is None

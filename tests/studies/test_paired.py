@@ -86,6 +86,11 @@ def test_paired_case_reads_its_partners_measured_flux(tmp_path):
     raw = read_fields(S.case_dir(tmp_path, comp) / "fields.nc")
     seen = shock_metrics(through_kernel(raw.isel(time=-1), k))[0].to_dict()
     assert on_disk["metrics"] == json.loads(json.dumps(seen, default=float))
+    # a record of before that measurement is redone
+    assert S.case_status(tmp_path, comp) == "done"
+    del on_disk["measured_through_kernel"]
+    S.write_json(on_disk, S.case_dir(tmp_path, comp) / "metrics.json")
+    assert S.case_status(tmp_path, comp) == "broken"
 
 
 def test_tiny_sweep_runs_the_partner_after_its_dpm_case(tmp_path):
