@@ -577,7 +577,8 @@ class JetScenario:
             if cfg.funnel.remove_below_outlet is not None:
                 out |= below_outlet(cfg, pos)
             if out.any():
-                self.sim.remove_particles(ids[out])
+                # _free_state's arrays are the solver's free rows in order: remove by row
+                self.sim.remove_rows(np.flatnonzero(out))
                 ids, pos = ids[~out], pos[~out]
             self.counters["removed"] += int(out.sum())
             local = funnel_local(cfg, pos)              # for both uses below

@@ -19,10 +19,10 @@ at every neighbour-list rebuild for memory locality):
              threads touching the same particle, in an order fixed by geometry alone: the
              result is race-free and bitwise independent of the number of threads.
 
-  inner      in_k / in_count: the slots of the pairs within r_a + r_b + inner_skin, kept at the
-             start of each row; refreshed from the outer list whenever the particles may have
-             moved inner_skin / 2 (a bound from the largest speed of each step), so the force
-             loop visits only pairs that can touch
+  inner      in_k / in_b / in_count: the slots of the pairs within r_a + r_b + inner_skin and
+             their partner rows, kept at the start of each row; refreshed from the outer list
+             whenever the particles may have moved inner_skin / 2 (a bound from the largest
+             speed of each step), so the force loop visits only pairs that can touch
 
 The public kernels take these groups as named tuples (:class:`Particles`, :class:`Walls`,
 :class:`NeighbourList`, :class:`CellGrid`, :class:`Scratch`, :class:`ContactLaw`), so two
@@ -126,8 +126,10 @@ class NeighbourList(NamedTuple):
 
     start: (rows + 1,) int64 row starts; j: (cap,) int64 partner rows; hist: (cap, 3) tangential
     springs [m]; pf: (cap, 3) last force on the row's particle [N]; pdelta: (cap,) overlap [m];
-    in_k: (cap,) int64 inner-list slots; in_count: (rows,) int64 inner pairs per row;
-    block_start: (n_blocks + 1,) int64 row ranges of the force blocks.
+    in_k: (cap,) int64 inner-list slots; in_b: (cap,) int64 their partner rows (j[in_k], so
+    the force loop reaches a partner's position with one load, not two dependent ones);
+    in_count: (rows,) int64 inner pairs per row; block_start: (n_blocks + 1,) int64 row
+    ranges of the force blocks.
     """
     start: np.ndarray
     j: np.ndarray
@@ -135,6 +137,7 @@ class NeighbourList(NamedTuple):
     pf: np.ndarray
     pdelta: np.ndarray
     in_k: np.ndarray
+    in_b: np.ndarray
     in_count: np.ndarray
     block_start: np.ndarray
 
@@ -770,6 +773,15 @@ def rebuild(nf, parts, walls, nl, grid, scratch, istate, timers):
     return Status.OK
 
 
+@njit(cache=True, parallel=True)
+def shift_fixed_refs(j, npairs, nf, kf):
+    """Pair partners that are fixed rows (>= nf) move up by kf: kf free rows were inserted
+    before the fixed block (one pass, in place)."""
+    for k in prange(npairs):
+        if j[k] >= nf:
+            j[k] += kf
+
+
 @njit(cache=True)
 def compact_rows(keep, a, first):
     """Move the kept rows (keep[i] true) of the 2-d array a to its front, in order, in place;
@@ -969,7 +981,7 @@ def inner_rebuild(nf, parts, nl, grid, inner_skin):
     particles (< nf)."""
     pos, rad = parts.pos, parts.rad
     nbr_start, nbr_j, hist, pf, pdelta = nl.start, nl.j, nl.hist, nl.pf, nl.pdelta
-    in_k, in_count = nl.in_k, nl.in_count
+    in_k, in_b, in_count = nl.in_k, nl.in_b, nl.in_count
     box_len, periodic = grid.box_len, grid.periodic
     n = nf
     lx, ly, lz = box_len[0], box_len[1], box_len[2]
@@ -987,6 +999,7 @@ def inner_rebuild(nf, parts, nl, grid, inner_skin):
             rc = ra + rad[b]
             if dx * dx + dy * dy + dz * dz < rc * rc:
                 in_k[s0 + m] = k
+                in_b[s0 + m] = b
                 m += 1
             elif pdelta[k] != 0.0:
                 _end_contact(k, hist, pf, pdelta)
@@ -997,8 +1010,8 @@ def inner_rebuild(nf, parts, nl, grid, inner_skin):
 def _force_block(nf, lo, hi, parts, nl, grid, law, dt, update):
     pos, vel, omg, rad, invm = parts.pos, parts.vel, parts.omg, parts.rad, parts.invm
     frc, trq = parts.frc, parts.trq
-    nbr_start, nbr_j, hist, pf, pdelta = nl.start, nl.j, nl.hist, nl.pf, nl.pdelta
-    in_k, in_count = nl.in_k, nl.in_count
+    nbr_start, hist, pf, pdelta = nl.start, nl.hist, nl.pf, nl.pdelta
+    in_k, in_b, in_count = nl.in_k, nl.in_b, nl.in_count
     box_len, periodic = grid.box_len, grid.periodic
     kn, kt, gn, gt, mu = law.kn, law.kt, law.gn, law.gt, law.mu
     mass_weighted, to_contact = law.mass_weighted, law.to_contact
@@ -1009,10 +1022,15 @@ def _force_block(nf, lo, hi, parts, nl, grid, law, dt, update):
     for a in range(lo, hi):
         ra = rad[a]
         xa, ya, za = pos[a, 0], pos[a, 1], pos[a, 2]
+        # a's force and torque summed in registers in the order they were summed into frc[a]
+        # (the row's other writes go to its partners b != a, and no other thread has a): the
+        # same bits, without a store-to-load chain through memory per contact
+        fax, fay, faz = frc[a, 0], frc[a, 1], frc[a, 2]
+        tax, tay, taz = trq[a, 0], trq[a, 1], trq[a, 2]
         s0 = nbr_start[a]
         for q in range(s0, s0 + in_count[a]):
+            b = in_b[q]
             k = in_k[q]
-            b = nbr_j[k]
             dx = _min_image(xa - pos[b, 0], lx, px)
             dy = _min_image(ya - pos[b, 1], ly, py)
             dz = _min_image(za - pos[b, 2], lz, pz)
@@ -1025,12 +1043,12 @@ def _force_block(nf, lo, hi, parts, nl, grid, law, dt, update):
             fx, fy, fz, cx, cy, cz, la, lb, delta = _contact(
                 dx, dy, dz, rsum, ra, rad[b], vel[a], vel[b], omg[a], omg[b], meff, hist[k],
                 kn, kt, gn, gt, mu, mass_weighted, dt, update, to_contact)
-            frc[a, 0] += fx
-            frc[a, 1] += fy
-            frc[a, 2] += fz
-            trq[a, 0] += la * cx
-            trq[a, 1] += la * cy
-            trq[a, 2] += la * cz
+            fax += fx
+            fay += fy
+            faz += fz
+            tax += la * cx
+            tay += la * cy
+            taz += la * cz
             if b < nf:        # a fixed b never moves: its force and torque are not kept
                 frc[b, 0] -= fx
                 frc[b, 1] -= fy
@@ -1042,6 +1060,12 @@ def _force_block(nf, lo, hi, parts, nl, grid, law, dt, update):
             pf[k, 1] = fy
             pf[k, 2] = fz
             pdelta[k] = delta
+        frc[a, 0] = fax
+        frc[a, 1] = fay
+        frc[a, 2] = faz
+        trq[a, 0] = tax
+        trq[a, 1] = tay
+        trq[a, 2] = taz
 
 
 @njit(cache=True, parallel=True)

@@ -183,6 +183,7 @@ class Simulation:
     def _alloc_pairs(self, cap):
         self.nbr_j = np.zeros(cap, dtype=np.int64)
         self.in_k = np.zeros(cap, dtype=np.int64)
+        self.in_b = np.zeros(cap, dtype=np.int64)
         self.hist = np.zeros((cap, 3))
         self.pf = np.zeros((cap, 3))
         self.pdelta = np.zeros(cap)
@@ -325,8 +326,9 @@ class Simulation:
         # rows: [old free, new free, old fixed, new fixed]; the list's rows (free only) stay
         # valid, its references to fixed rows shift by the new free count
         self._insert_rows(add, fix, nf, kf)
-        j = self.nbr_j[:int(self.istate[K.IState.N_PAIRS])]
-        j[j >= nf] += kf
+        if kf:
+            with self._threads():
+                K.shift_fixed_refs(self.nbr_j, int(self.istate[K.IState.N_PAIRS]), nf, kf)
         rows = int(self.istate[K.IState.LIST_ROWS])
         self.n_free = nf + kf
         n = len(self.ids)
@@ -412,10 +414,28 @@ class Simulation:
         if kill.sum() != np.unique(ids).size:
             missing = np.setdiff1d(ids, self.ids)
             raise ConfigError(f"ids {missing[:5].tolist()} are not in the simulation")
-        keep = ~kill
+        self._remove(~kill)
+
+    def remove_rows(self, rows):
+        """Delete particles by their row in the solver's current order (the order of
+        :meth:`free_state`), as remove_particles does by id; a scenario event that already has
+        the rows skips the id search over the whole system."""
+        rows = np.asarray(rows, dtype=np.int64).ravel()
+        if rows.size == 0:
+            return
+        n = len(self.ids)
+        if rows.min() < 0 or rows.max() >= n or np.unique(rows).size != rows.size:
+            raise ConfigError(f"rows = {rows[:5].tolist()} are not allowed: must be distinct "
+                             f"rows in [0, {n})")
+        keep = np.ones(n, dtype=bool)
+        keep[rows] = False
+        self._remove(keep)
+
+    def _remove(self, keep):
+        """Delete the rows where keep is False; contacts among the others keep their history."""
         new_index = np.cumsum(keep) - 1
         nf = self.n_free
-        removed_fixed = bool(kill[nf:].any())
+        removed_fixed = not keep[nf:].all()
         rows = int(self.istate[K.IState.LIST_ROWS])
         n_rows, m = K.remove_pairs(keep, new_index, rows, self.nbr_start, self.nbr_j, self.hist,
                                    self.pdelta, self.pf)
@@ -446,8 +466,8 @@ class Simulation:
         walls = K.Walls(normal=self._walls_n, offset=self._walls_p, spring=self.wht,
                         force=self.wfc)
         nl = K.NeighbourList(start=self.nbr_start, j=self.nbr_j, hist=self.hist, pf=self.pf,
-                             pdelta=self.pdelta, in_k=self.in_k, in_count=self.in_count,
-                             block_start=self._block_start)
+                             pdelta=self.pdelta, in_k=self.in_k, in_b=self.in_b,
+                             in_count=self.in_count, block_start=self._block_start)
         grid = K.CellGrid(box_lo=self.box[:, 0].copy(), box_len=self.box_len,
                           cell_size=self.cell_size, ncell=self.ncell, stride=self._stride,
                           slow=self._slow, periodic=self.periodic, skin=self.skin,
@@ -851,6 +871,7 @@ class Simulation:
             full = np.zeros((cap,) + a.shape[1:], dtype=a.dtype)
             full[:len(a)] = a
             setattr(sim, k, full)
+        sim.in_b = sim.nbr_j[sim.in_k]      # the inner list's partners (not saved: derived)
         sim._new_j = np.zeros(cap, dtype=np.int64)
         sim._new_hist = np.zeros((cap, 3))
         sim._new_delta = np.zeros(cap)

@@ -343,3 +343,31 @@ def test_thesis_steady_window_is_bitwise_thread_independent(thesis_window, two_t
     for get in ("positions", "velocities", "angular_velocities"):
         np.testing.assert_array_equal(getattr(a, get), getattr(b, get))
     assert int(a.istate[K.IState.REBUILDS]) == int(b.istate[K.IState.REBUILDS])
+
+
+def test_removal_by_row_is_removal_by_id():
+    # the jet's event removes by the rows of free_state (no id search): the same state, bitwise
+    def run(by_rows):
+        sim = _bed_on_base(n_free=200)
+        rng = np.random.default_rng(11)
+        sim.run(steps=300)
+        for _ in range(3):
+            ids, _, _ = sim.free_state()
+            rows = np.sort(rng.choice(len(ids), 7, replace=False))
+            if by_rows:
+                sim.remove_rows(rows)
+            else:
+                sim.remove_particles(ids[rows].copy())
+            sim.run(steps=100)
+        return sim.particle_ids, sim.positions, sim.velocities, sim.angular_velocities
+    for a, b in zip(run(True), run(False)):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("rows", [[-1], [5, 5], [10**6]])
+def test_removal_by_row_names_bad_rows(rows):
+    sim = _bed_on_base(n_free=50)
+    n = sim.n_particles
+    with pytest.raises(dpm.ConfigError, match="rows = .* not allowed"):
+        sim.remove_rows(rows)
+    assert sim.n_particles == n
