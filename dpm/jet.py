@@ -576,15 +576,18 @@ class JetScenario:
             out = outside_xy(pos, cfg)
             if cfg.funnel.remove_below_outlet is not None:
                 out |= below_outlet(cfg, pos)
+            removed = ids[out]
             if out.any():
                 # _free_state's arrays are the solver's free rows in order: remove by row
                 self.sim.remove_rows(np.flatnonzero(out))
                 ids, pos = ids[~out], pos[~out]
-            self.counters["removed"] += int(out.sum())
+            self.counters["removed"] += len(removed)
             local = funnel_local(cfg, pos)              # for both uses below
             now_in = self._ids_in_funnel(ids, local)
             passed = np.setdiff1d(self.in_funnel_ids, now_in, assume_unique=True)
-            passed = np.intersect1d(passed, ids, assume_unique=True)  # not the removed ones
+            # not the removed ones (the last event's funnel ids were all free then, and only
+            # events remove: a search among this event's removals, not all free ids)
+            passed = passed[~np.isin(passed, removed)]
             self.counters["outlet"] += len(passed)
             new_ids = self.top_up(pos, local)
             # inserted particles are in the fill region, above the outlet plane by construction
