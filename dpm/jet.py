@@ -27,13 +27,13 @@ from .config import funnel_geometry as _funnel_geometry_uncached
 
 _GEOMETRY: dict = {}
 
-#: the inner list's skin as a fraction of the Verlet skin (the core's default is 1/6). The
-#: falling column moves ~8 um a step (1 m/s), so a skin of 30 um refreshes the inner list
-#: every other step; at 1/2 (90 um) every sixth. Measured at the thesis run's t = 1.87 s
-#: (230k free particles, 2 threads, 4 alternations of 100 steps): 7.29 s against 7.94 s
-#: (medians). The choice cannot change the trajectory (the force loop visits the same
-#: contacts in the same order); tests/dpm/test_determinism.py checks it bitwise.
-INNER_SKIN = 0.5
+#: the inner list's largest pair gap as a fraction of the Verlet skin (the core's default is
+#: 1/6): each particle's share of it grows with its speed (dpm.kernels.inner_share), from
+#: 11 um for the slow plate flow to 90 um for the falling column (~1 m/s, 8 um a step), which
+#: then lasts ~11 steps, about as long as the Verlet list. The choice cannot change the
+#: trajectory (the force loop visits the same contacts in the same order);
+#: tests/dpm/test_determinism.py checks it bitwise. Measured: docs/performance.md.
+INNER_SKIN = 1.0
 
 
 def funnel_geometry(cfg: JetConfig) -> dict:

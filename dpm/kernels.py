@@ -19,10 +19,13 @@ at every neighbour-list rebuild for memory locality):
              threads touching the same particle, in an order fixed by geometry alone: the
              result is race-free and bitwise independent of the number of threads.
 
-  inner      in_k / in_b / in_count: the slots of the pairs within r_a + r_b + inner_skin and
-             their partner rows, kept at the start of each row; refreshed from the outer list
-             whenever the particles may have moved inner_skin / 2 (a bound from the largest
-             speed of each step), so the force loop visits only pairs that can touch
+  inner      in_k / in_b / in_count: the slots of the pairs within r_a + r_b + s_a + s_b and
+             their partner rows, kept at the start of each row. s_i (in_skin) is particle i's
+             share of the gap, set from its speed at the refresh (inner_share: a fast particle
+             gets more room, a slow one less, so slow dense flow lists few pairs that do not
+             touch); in_disp its displacement then. The list is refreshed from the outer list
+             once any particle has moved its share since, so the force loop visits only pairs
+             that can touch
 
 The public kernels take these groups as named tuples (:class:`Particles`, :class:`Walls`,
 :class:`NeighbourList`, :class:`CellGrid`, :class:`Scratch`, :class:`ContactLaw`), so two
@@ -67,8 +70,8 @@ ISTATE_LEN = len(IState)
 
 class FState(IntEnum):
     """Slots of the float state array ``fstate``."""
-    MOVED = 0           # bound on any particle's displacement since the inner list was built [m]
-    INNER_SKIN = 1      # inner-list skin [m]
+    MOVED = 0           # 0: the inner list is valid; inf: refresh it before the next forces
+    INNER_SKIN = 1      # the inner list's largest pair gap, r_a + r_b + inner_skin [m]
 
 
 class Timer(IntEnum):
@@ -128,8 +131,9 @@ class NeighbourList(NamedTuple):
     springs [m]; pf: (cap, 3) last force on the row's particle [N]; pdelta: (cap,) overlap [m];
     in_k: (cap,) int64 inner-list slots; in_b: (cap,) int64 their partner rows (j[in_k], so
     the force loop reaches a partner's position with one load, not two dependent ones);
-    in_count: (rows,) int64 inner pairs per row; block_start: (n_blocks + 1,) int64 row
-    ranges of the force blocks.
+    in_count: (rows,) int64 inner pairs per row; in_skin: (rows,) each row's share of the
+    inner gap [m]; in_disp: (rows, 3) its displacement at the refresh [m]; block_start:
+    (n_blocks + 1,) int64 row ranges of the force blocks.
     """
     start: np.ndarray
     j: np.ndarray
@@ -139,6 +143,8 @@ class NeighbourList(NamedTuple):
     in_k: np.ndarray
     in_b: np.ndarray
     in_count: np.ndarray
+    in_skin: np.ndarray
+    in_disp: np.ndarray
     block_start: np.ndarray
 
 
@@ -243,6 +249,12 @@ def read_ticks():
 # ---------------------------------------------------------------- small geometry helpers
 #: most work items of the open-axis pair scan (each restarts its column windows)
 SCAN_CHUNKS = 256
+
+#: inner_share: a particle's share of the inner gap is inner_skin / INNER_FLOOR plus what it
+#: covers in INNER_STEPS steps at its speed, at most inner_skin / 2 (so a pair's gap is at most
+#: inner_skin, as with one skin for all)
+INNER_FLOOR = 16.0
+INNER_STEPS = 10.0
 
 
 @njit(cache=True, inline="always")
@@ -972,23 +984,37 @@ def _end_contact(k, hist, pf, pdelta):
     pdelta[k] = 0.0
 
 
+@njit(cache=True, inline="always")
+def inner_share(speed, inner_skin, dt):
+    """A particle's share s of the inner gap [m]: a pair is listed while its gap is below
+    s_a + s_b, and the list lasts until some particle has moved its share."""
+    return min(0.5 * inner_skin, inner_skin / INNER_FLOOR + speed * (INNER_STEPS * dt))
+
+
 @njit(cache=True, parallel=True)
-def inner_rebuild(nf, parts, nl, grid, inner_skin):
+def inner_rebuild(nf, parts, nl, grid, inner_skin, dt):
     """The inner list: the slots of the (outer) Verlet list whose pair is within
-    r_a + r_b + inner_skin, stored in place at the start of each row. Only these can touch
-    before the particles have moved inner_skin / 2 each. A pair dropped while it still held a
-    contact has its history cleared, so no contact outlives its separation. Rows: the free
-    particles (< nf)."""
-    pos, rad = parts.pos, parts.rad
+    r_a + r_b + s_a + s_b (s = inner_share of each free particle's speed, 0 for a fixed one),
+    stored in place at the start of each row. Only these can touch before some particle has
+    moved its share, when kick_drift flags the next refresh (pairs outside the outer list are
+    the outer list's business). A pair dropped while it still held a contact has its history
+    cleared, so no contact outlives its separation. Rows: the free particles (< nf)."""
+    pos, vel, rad, disp = parts.pos, parts.vel, parts.rad, parts.disp
     nbr_start, nbr_j, hist, pf, pdelta = nl.start, nl.j, nl.hist, nl.pf, nl.pdelta
     in_k, in_b, in_count = nl.in_k, nl.in_b, nl.in_count
+    in_skin, in_disp = nl.in_skin, nl.in_disp
     box_len, periodic = grid.box_len, grid.periodic
     n = nf
     lx, ly, lz = box_len[0], box_len[1], box_len[2]
     px, py, pz = periodic[0], periodic[1], periodic[2]
     for a in prange(n):
+        sp = np.sqrt(vel[a, 0] ** 2 + vel[a, 1] ** 2 + vel[a, 2] ** 2)
+        in_skin[a] = inner_share(sp, inner_skin, dt)
+        for c in range(3):
+            in_disp[a, c] = disp[a, c]
+    for a in prange(n):
         xa, ya, za = pos[a, 0], pos[a, 1], pos[a, 2]
-        ra = rad[a] + inner_skin
+        ra = rad[a] + in_skin[a]
         m = 0
         s0 = nbr_start[a]
         for k in range(s0, nbr_start[a + 1]):
@@ -996,7 +1022,7 @@ def inner_rebuild(nf, parts, nl, grid, inner_skin):
             dx = _min_image(xa - pos[b, 0], lx, px)
             dy = _min_image(ya - pos[b, 1], ly, py)
             dz = _min_image(za - pos[b, 2], lz, pz)
-            rc = ra + rad[b]
+            rc = ra + rad[b] + (in_skin[b] if b < n else 0.0)   # a fixed b never moves
             if dx * dx + dy * dy + dz * dz < rc * rc:
                 in_k[s0 + m] = k
                 in_b[s0 + m] = b
@@ -1142,7 +1168,7 @@ def wall_forces(nf, parts, walls, law, zero3, dt, update):
 
 # ---------------------------------------------------------------- integration (Pseudocode 1)
 @njit(cache=True, parallel=True)
-def kick_drift(nf, parts, grid, g, dt, istate, fuse, angles):
+def kick_drift(nf, parts, nl, grid, g, dt, istate, fuse, angles):
     """Half kick with the current forces, drift, and clear the force accumulators; flags a
     rebuild when any particle has moved more than half the skin since the last one.
 
@@ -1150,15 +1176,17 @@ def kick_drift(nf, parts, grid, g, dt, istate, fuse, angles):
     separate additions, so the result is bitwise that of the unfused sequence.
     angles: integrate the rotation angles (only output needs them; they cost memory traffic).
     Rows: the free particles (< nf); fixed rows are never touched (their frc stays 0).
-    Returns the largest squared speed of the drift (bounds every particle's displacement)."""
+    Returns how many particles have moved more than their share of the inner gap since the
+    inner list was built (nl.in_skin, nl.in_disp): the list must be refreshed if any."""
     pos, vel, omg, ang, frc, trq = parts.pos, parts.vel, parts.omg, parts.ang, parts.frc, parts.trq
     disp, mass, invm, invI = parts.disp, parts.mass, parts.invm, parts.invI
+    in_skin, in_disp = nl.in_skin, nl.in_disp
     box_lo, box_len, periodic = grid.box_lo, grid.box_len, grid.periodic
     half_skin = 0.5 * grid.skin
     n = nf
     hdt = 0.5 * dt
     thr2 = half_skin * half_skin
-    vmax2 = 0.0
+    stale = 0
     for i in prange(n):
         im = invm[i]
         if im != 0.0:
@@ -1190,11 +1218,15 @@ def kick_drift(nf, parts, grid, g, dt, istate, fuse, angles):
             d2 = disp[i, 0] ** 2 + disp[i, 1] ** 2 + disp[i, 2] ** 2
             if d2 > thr2:
                 istate[IState.NEED_REBUILD] = 1     # every writer writes 1: the race is benign
-            vmax2 = max(vmax2, vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)
+            ex = disp[i, 0] - in_disp[i, 0]
+            ey = disp[i, 1] - in_disp[i, 1]
+            ez = disp[i, 2] - in_disp[i, 2]
+            if ex * ex + ey * ey + ez * ez > in_skin[i] * in_skin[i]:
+                stale += 1
         for c in range(3):
             frc[i, c] = 0.0
             trq[i, c] = 0.0
-    return vmax2
+    return stale
 
 
 @njit(cache=True, parallel=True)
@@ -1240,8 +1272,8 @@ def advance(nsteps, nf, parts, walls, nl, grid, scratch, law, g, zero3, dt, angl
     while done < nsteps:
         if istate[IState.PHASE] == 0:
             t0 = _ticks()
-            vmax2 = kick_drift(nf, parts, grid, g, dt, istate, pending_kick, angles)
-            fstate[FState.MOVED] += np.sqrt(vmax2) * dt
+            if kick_drift(nf, parts, nl, grid, g, dt, istate, pending_kick, angles) > 0:
+                fstate[FState.MOVED] = np.inf
             timers[Timer.INTEGRATE] += _ticks() - t0
             pending_kick = False
             istate[IState.PHASE] = 1
@@ -1254,7 +1286,7 @@ def advance(nsteps, nf, parts, walls, nl, grid, scratch, law, g, zero3, dt, angl
             fstate[FState.MOVED] = np.inf          # a new outer list needs a new inner one
         if fstate[FState.MOVED] > 0.5 * fstate[FState.INNER_SKIN]:
             t0 = _ticks()
-            inner_rebuild(nf, parts, nl, grid, fstate[FState.INNER_SKIN])
+            inner_rebuild(nf, parts, nl, grid, fstate[FState.INNER_SKIN], dt)
             fstate[FState.MOVED] = 0.0
             timers[Timer.NEIGHBOUR] += _ticks() - t0
         t0 = _ticks()

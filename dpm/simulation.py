@@ -67,9 +67,10 @@ class Simulation:
         Verlet-list skin, m; None uses 0.3 particle diameters. The list is rebuilt (cell
         search) when a particle has moved skin / 2.
     inner_skin : float or None
-        Skin of the inner list, m, in (0, skin]; None uses skin / 6. The force loop visits only
-        the pairs within r_a + r_b + inner_skin, refreshed from the Verlet list whenever the
-        fastest particle may have moved inner_skin / 2.
+        Largest gap of the inner list, m, in (0, skin]; None uses skin / 6. The force loop
+        visits only the pairs within r_a + r_b + s_a + s_b, each share s set from the
+        particle's speed (dpm.kernels.inner_share, at most inner_skin / 2), refreshed from the
+        Verlet list once a particle has moved its share.
     threads : int or None
         numba threads for the kernels; None keeps numba's current setting.
     angles : bool
@@ -151,6 +152,8 @@ class Simulation:
         self.wfc = np.zeros((n, len(self._walls_p), 3))
         self.nbr_start = np.zeros(n + 1, dtype=np.int64)
         self.in_count = np.zeros(n, dtype=np.int64)
+        self.in_skin = np.zeros(n)
+        self.in_disp = np.zeros((n, 3))
         self._alloc_scratch(n)
 
     def _alloc_scratch(self, n):
@@ -169,6 +172,9 @@ class Simulation:
                 m = min(len(old), width)
                 new[:m] = old[:m]
             setattr(self, name, new)
+        # each refresh of the inner list sets them for every row (nothing to carry over)
+        self.in_skin = np.zeros(cap)
+        self.in_disp = np.zeros((cap, 3))
         self._rows_j = np.zeros(cap * int(self.istate[K.IState.ROW_CAP]), dtype=np.int64)
         self._cxyz = np.zeros((cap, 3), dtype=np.int64)
         self._cell = np.zeros(cap, dtype=np.int64)
@@ -273,7 +279,7 @@ class Simulation:
         j[fx] = nf + inverse[j[fx] - nf]
 
     def set_inner_skin(self, inner_skin):
-        """Set the inner list's skin, m, in (0, skin]; the next step refreshes the list. It
+        """Set the inner list's largest gap, m, in (0, skin]; the next step refreshes it. It
         sets how often the list is refreshed, not the trajectory: the force loop visits the
         same contacts in the same order whatever it is."""
         if not (isinstance(inner_skin, (int, float)) and 0 < inner_skin <= self.skin):
@@ -467,7 +473,8 @@ class Simulation:
                         force=self.wfc)
         nl = K.NeighbourList(start=self.nbr_start, j=self.nbr_j, hist=self.hist, pf=self.pf,
                              pdelta=self.pdelta, in_k=self.in_k, in_b=self.in_b,
-                             in_count=self.in_count, block_start=self._block_start)
+                             in_count=self.in_count, in_skin=self.in_skin,
+                             in_disp=self.in_disp, block_start=self._block_start)
         grid = K.CellGrid(box_lo=self.box[:, 0].copy(), box_len=self.box_len,
                           cell_size=self.cell_size, ncell=self.ncell, stride=self._stride,
                           slow=self._slow, periodic=self.periodic, skin=self.skin,
@@ -499,7 +506,7 @@ class Simulation:
                 break
             self._grow(status)
         parts, _, nl, grid = self._kernel_args()
-        K.inner_rebuild(self.n_free, parts, nl, grid, self.fstate[K.FState.INNER_SKIN])
+        K.inner_rebuild(self.n_free, parts, nl, grid, self.fstate[K.FState.INNER_SKIN], self.dt)
         self.fstate[K.FState.MOVED] = 0.0
 
     def _refresh(self):
@@ -872,6 +879,8 @@ class Simulation:
             full[:len(a)] = a
             setattr(sim, k, full)
         sim.in_b = sim.nbr_j[sim.in_k]      # the inner list's partners (not saved: derived)
+        # the inner list's shares are not saved: refresh it (its timing is not in the trajectory)
+        sim.fstate[K.FState.MOVED] = np.inf
         sim._new_j = np.zeros(cap, dtype=np.int64)
         sim._new_hist = np.zeros((cap, 3))
         sim._new_delta = np.zeros(cap)

@@ -63,3 +63,42 @@ def test_list_follows_motion_across_periodic_faces():
     touching = brute_force_pairs(x, sim.radii, sim.fixed, box, np.array([True] * 3), 0.0)
     assert {tuple(p) for p in touching} <= got       # every current contact is listed
     assert np.all((x >= np.array(box)[:, 0]) & (x < np.array(box)[:, 1]))
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(n=st.integers(2, 80), seed=st.integers(0, 2**31 - 1), frac_fixed=st.floats(0, 0.5))
+def test_inner_list_is_the_pairs_within_the_speed_shares(n, seed, frac_fixed):
+    # the inner list holds exactly the Verlet pairs whose gap is below s_a + s_b, each share s
+    # from the particle's speed (dpm.kernels.inner_share; 0 for a fixed particle), and a
+    # particle that moves more than its share flags the next refresh
+    from dpm import kernels as K
+    sp = dpm.Species(diameter=1.0, density=1.0, collision_time=1.0, restitution=0.8, friction=0.3)
+    rng = np.random.default_rng(seed)
+    box = np.array([[0.0, 5.0], [0.0, 5.0], [0.0, 5.0]])
+    sim = dpm.Simulation(sp, domain=box, skin=0.4, inner_skin=0.3, timestep=0.02)
+    pos = rng.random((n, 3)) * 5.0
+    fixed = rng.random(n) < frac_fixed
+    vel = rng.normal(0.0, 1.0, (n, 3)) * rng.choice([0.01, 1.0], (n, 1))
+    sim.add_particles(pos, velocities=vel, fixed=fixed)
+    sim._refresh()
+    nf = sim.n_free
+    share = np.zeros(len(sim.ids))
+    speed = np.linalg.norm(sim.vel[:nf], axis=1)
+    share[:nf] = np.minimum(0.15, 0.3 / K.INNER_FLOOR + speed * K.INNER_STEPS * sim.dt)
+    np.testing.assert_allclose(sim.in_skin[:nf], share[:nf], rtol=1e-15)
+    a = np.repeat(np.arange(nf), sim.in_count[:nf])
+    b = np.concatenate([sim.in_b[sim.nbr_start[r]:sim.nbr_start[r] + sim.in_count[r]]
+                        for r in range(nf)] + [np.zeros(0, dtype=np.int64)])
+    got = {(min(i, j), max(i, j)) for i, j in zip(a.tolist(), b.tolist())}
+    gap = (np.linalg.norm(sim.pos[:, None] - sim.pos[None], axis=-1)
+           - sim.rad[:, None] - sim.rad[None, :])
+    i, j = np.nonzero(np.triu(gap < share[:, None] + share[None, :], k=1))
+    keep = (i < nf) | (j < nf)
+    assert got == set(zip(i[keep].tolist(), j[keep].tolist()))
+    # a free particle displaced by more than its share: kick_drift counts it
+    if nf:
+        sim.disp[:nf] = sim.in_disp[:nf]
+        sim.disp[0, 0] += 1.01 * sim.in_skin[0]
+        parts, _, nl, grid = sim._kernel_args()
+        stale = K.kick_drift(nf, parts, nl, grid, np.zeros(3), 0.0, sim.istate, False, False)
+        assert stale == 1
