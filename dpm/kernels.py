@@ -1284,7 +1284,7 @@ def advance(nsteps, nf, parts, walls, nl, grid, scratch, law, g, zero3, dt, angl
             if status != Status.OK:
                 return done
             fstate[FState.MOVED] = np.inf          # a new outer list needs a new inner one
-        if fstate[FState.MOVED] > 0.5 * fstate[FState.INNER_SKIN]:
+        if fstate[FState.MOVED] != 0.0:
             t0 = _ticks()
             inner_rebuild(nf, parts, nl, grid, fstate[FState.INNER_SKIN], dt)
             fstate[FState.MOVED] = 0.0

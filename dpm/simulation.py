@@ -152,8 +152,6 @@ class Simulation:
         self.wfc = np.zeros((n, len(self._walls_p), 3))
         self.nbr_start = np.zeros(n + 1, dtype=np.int64)
         self.in_count = np.zeros(n, dtype=np.int64)
-        self.in_skin = np.zeros(n)
-        self.in_disp = np.zeros((n, 3))
         self._alloc_scratch(n)
 
     def _alloc_scratch(self, n):
