@@ -17,9 +17,10 @@ committed folder: writing over it takes naming it.
    snapshots every 0.01 s (what the coarse-graining reads), diagnostics, energies; the big
    MercuryDPM text files and ParaView files are off.
 2. Coarse-grains the last --average seconds as the thesis did (``granjet compare``: w = 2.5 mm,
-   phi from (5.5) in the thesis's box x 0.10-0.15, y 0.05-0.10 m, time-averaged, the cell-count
-   mask (5.13) for the steady-state error maps (5.12), only the flow on the plate), with the
-   shock metrics and their spread over independent time windows.
+   phi from (5.5) in the thesis's box for the case (:data:`PHI_BOXES`: x 0.10-0.15, y 0.05-0.10
+   m; for ``thesis-hf75`` x > 0.14 m, whose region reaches past x = 0.10 m), time-averaged, the
+   cell-count mask (5.13) for the steady-state error maps (5.12), only the flow on the plate),
+   with the shock metrics and their spread over independent time windows.
 3. Writes OUT (all files together < 5 MB; the folder is replaced as a whole): ``fields.nc``
    (Fields schema, model dpm), ``metrics.json`` (the shock metrics and their spread,
    ``inflow_particles_per_s``, ``phi``, ``stagnation_x_m``, ``h_mean_outside_box_m``,
@@ -51,6 +52,11 @@ WRITERS = ["output.data_interval=0", "output.fstat_interval=0", "output.vtk_inte
            "output.ene_interval=0.01", "output.snapshot_interval=0.01"]
 MAX_BYTES = 5 * 1024 * 1024
 DIAG_STRIDE = 5
+PHI_BOXES = {"thesis-hf75": (0.14, 0.25, 0.05, 0.10)}
+"""(x0, x1, y0, y1) [m] of the box for the typical volume fraction (5.5) of the presets whose
+case the thesis measured elsewhere than in its main box (x 0.10-0.15, y 0.05-0.10 m, granjet
+compare's default): at H_f = 75 mm in x > 0.14 m, 0.05 <= y <= 0.10 m (§5.8.2; the region's
+lowest point is at x = 0.091 m, so the main box would hold its jump), to the plate's end."""
 
 
 def run_config(preset: str, overrides: list[str]):
@@ -58,6 +64,17 @@ def run_config(preset: str, overrides: list[str]):
     from dpm import load_config
 
     return load_config(preset=preset, overrides=WRITERS + list(overrides))
+
+
+def check_phi_box(box, cfg) -> None:
+    """Refuse, before the run, a phi box that is not a box inside the run's plate (the
+    reduction would fail only after hours of running)."""
+    (px0, px1), (py0, py1) = cfg.domain.x, cfg.domain.y
+    x0, x1, y0, y1 = box
+    if not (all(map(math.isfinite, box)) and px0 <= x0 < x1 <= px1 and py0 <= y0 < y1 <= py1):
+        raise ConfigError(f"phi-box = {list(box)} m is not allowed: needs X0 < X1 within the "
+                          f"plate's x [{px0:g}, {px1:g}] m and Y0 < Y1 within its y "
+                          f"[{py0:g}, {py1:g}] m")
 
 
 def run_to_end(run_dir: Path, preset: str, overrides: list[str], restart: bool = False) -> dict:
@@ -124,9 +141,12 @@ def checkpoint_summary(run_dir: Path) -> dict:
 
 
 def reduce_run(run_dir: Path, out: Path, average: float, windows: int = 4,
-               phi: str = "auto", command: str = "", interim: bool = False) -> dict:
+               phi: str = "auto", command: str = "", interim: bool = False,
+               phi_box: tuple | None = None) -> dict:
     """Coarse-grain and measure the run's last `average` seconds into the folder `out`
-    (with `interim`, the seconds before the last checkpoint of a run not yet finished)."""
+    (with `interim`, the seconds before the last checkpoint of a run not yet finished); phi
+    'auto' is (5.5) averaged over `phi_box` = (x0, x1, y0, y1) [m] (None: granjet compare's
+    default, the thesis's main box)."""
     from compare.cli import main as compare_main
     from dpm.runner import CONFIG, DIAGNOSTICS, INPUTS, SUMMARY, read_diagnostics, read_run_log
     from granjet.fields import read_fields
@@ -149,6 +169,7 @@ def reduce_run(run_dir: Path, out: Path, average: float, windows: int = 4,
     shutil.rmtree(work, ignore_errors=True)
     work.mkdir(parents=True)
     rc = compare_main([str(run_dir), "--out", str(work / "cg"), "--phi", phi,
+                       *(["--phi-box", *(repr(float(v)) for v in phi_box)] if phi_box else []),
                        "--t-start", repr(t_end - average), "--t-end", repr(t_end),
                        "--windows", str(windows), "--single"])
     if rc != 0:
@@ -230,8 +251,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help="independent time windows for the metrics' error bars "
                          "(default %(default)s)")
     ap.add_argument("--phi", default="auto",
-                    help="typical volume fraction, or 'auto': (5.5) in the thesis's box "
+                    help="typical volume fraction, or 'auto': (5.5) in --phi-box "
                          "(default %(default)s)")
+    ap.add_argument("--phi-box", type=float, nargs=4, metavar=("X0", "X1", "Y0", "Y1"),
+                    default=None,
+                    help="box for phi 'auto' [m] (default the thesis's box for the case: "
+                         "x 0.10-0.15, y 0.05-0.10; for thesis-hf75 x 0.14-0.25, y 0.05-0.10)")
     ap.add_argument("--preset", default="thesis-steady",
                     help="the DPM preset of the run (default %(default)s)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -252,6 +277,7 @@ def with_defaults(args):
     results/PRESET (never the committed reference/ folder)."""
     args.run_dir = args.run_dir or Path("runs") / args.preset
     args.out = args.out or Path("results") / args.preset
+    args.phi_box = tuple(args.phi_box) if args.phi_box else PHI_BOXES.get(args.preset)
     return args
 
 
@@ -261,11 +287,13 @@ def main(argv=None) -> int:
     if not (math.isfinite(args.average) and args.average > 0):
         ap.error(f"--average = {args.average} is not allowed: must be > 0 s")
     try:
+        if args.phi_box is not None:
+            check_phi_box(args.phi_box, run_config(args.preset, args.set))
         if not (args.reduce_only or args.interim):
             run_to_end(args.run_dir, args.preset, args.set, restart=args.restart)
         command = " ".join([ap.prog] + list(sys.argv[1:] if argv is None else argv))
         m = reduce_run(args.run_dir, args.out, args.average, args.windows, args.phi, command,
-                       interim=args.interim)
+                       interim=args.interim, phi_box=args.phi_box)
     except CheckpointError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

@@ -65,3 +65,43 @@ def test_reduce_only_without_a_finished_run_is_a_clear_error(tmp_path, capsys):
     assert R.main(["--run-dir", str(tmp_path / "none"), "--out", str(tmp_path / "o"),
                    "--reduce-only"]) == 2
     assert "run-dir" in capsys.readouterr().err
+
+
+def test_phi_box_is_the_thesis_box_of_the_case():
+    """phi (5.5) where the thesis measured it: its main box (granjet compare's default) except
+    at H_f = 75 mm, x > 0.14 m (§5.8.2); --phi-box overrides."""
+    p = R.build_parser()
+    assert R.with_defaults(p.parse_args([])).phi_box is None
+    assert R.with_defaults(p.parse_args(["--preset", "thesis-29deg"])).phi_box is None
+    assert R.with_defaults(p.parse_args(["--preset", "thesis-hf75"])).phi_box == (
+        0.14, 0.25, 0.05, 0.10)
+    a = R.with_defaults(p.parse_args(["--preset", "thesis-hf75", "--phi-box", "0.1", "0.2",
+                                      "0.0", "0.1"]))
+    assert a.phi_box == (0.1, 0.2, 0.0, 0.1)
+    # the hf75 box lies on that preset's plate
+    R.check_phi_box(R.PHI_BOXES["thesis-hf75"], R.run_config("thesis-hf75", []))
+
+
+@pytest.mark.parametrize("box", [["0.05", "0.02", "0.0", "0.04"],     # X0 > X1
+                                 ["0.0", "0.09", "0.0", "0.04"],      # past the plate's end
+                                 ["0.0", "0.05", "-0.01", "0.04"]])   # off its side
+def test_a_phi_box_off_the_plate_is_refused_before_the_run(tmp_path, capsys, box):
+    run = tmp_path / "run"
+    assert R.main(["--preset", "smoke", "--run-dir", str(run), "--out", str(tmp_path / "o"),
+                   "--phi-box", *box]) == 2
+    err = capsys.readouterr().err
+    assert "phi-box" in err and "plate" in err
+    assert not run.exists()
+
+
+def test_the_reduction_is_given_the_phi_box(tmp_path):
+    run, out = tmp_path / "run", tmp_path / "ref"
+    base = ["--preset", "smoke", "--run-dir", str(run), "--out", str(out), "--average", "0.05",
+            "--windows", "2", "--phi", "0.55"]
+    assert R.main(base) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["coarse_graining"]["phi_box_m"] != [0.03, 0.06, 0.01, 0.03]
+    # (the smoke flow is too thin for phi 'auto'; the box is recorded with the given phi)
+    assert R.main(base + ["--reduce-only", "--phi-box", "0.03", "0.06", "0.01", "0.03"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["coarse_graining"]["phi_box_m"] == [0.03, 0.06, 0.01, 0.03]
