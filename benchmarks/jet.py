@@ -65,7 +65,7 @@ def warm_state(start: float, preset: str = PRESET, quiet=tuple(QUIET)) -> Path:
     return d
 
 
-def window(src: Path, events: int, threads: int) -> dict:
+def window(src: Path, events: int, threads: int, verlet=None) -> dict:
     with tempfile.TemporaryDirectory(prefix="granjet-jet-bench-") as work:
         run_dir = Path(work, "run")
         # a run's snapshots and ParaView files are not needed to resume it
@@ -75,6 +75,8 @@ def window(src: Path, events: int, threads: int) -> dict:
         r = JetRun.resume(run_dir,
                           duration=C.load_config(run_dir / "config.toml").run.duration + 1.0)
         r.sim.threads = threads
+        if verlet is not None:                          # the list's settings, not the physics
+            r.sim.set_verlet(verlet[0] * r.sim.species.diameter, verlet[1])
         r.every["checkpoint"] = 0                        # one checkpoint, at the end
         r.run(progress=False, max_events=2)              # kernels compiled / loaded
         sim = r.sim
@@ -107,6 +109,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="boundary events (25 steps each) in the window (default %(default)s)")
     ap.add_argument("--repeat", type=int, default=1,
                     help="windows to run; the fastest is kept (default %(default)s)")
+    ap.add_argument("--verlet", type=float, nargs=2, default=None, metavar=("SKIN_D", "STEPS"),
+                    help="run the window with this Verlet skin [particle diameters] and "
+                         "per-particle shares of STEPS steps (0: one skin for all; "
+                         "dpm.Simulation's skin, share_steps) instead of the state's own")
     ap.add_argument("--from-run", type=Path, default=None, metavar="RUN_DIR",
                     help="take the state from this run directory's last checkpoint "
                          "(default: the preset's state at --start)")
@@ -129,7 +135,9 @@ def main(argv=None):
         src = args.from_run
     else:
         src = warm_state(args.start)
-    res = min((window(src, args.events, args.threads) for _ in range(args.repeat)),
+    if args.verlet is not None and (args.verlet[0] <= 0 or args.verlet[1] < 0):
+        ap.error(f"--verlet = {args.verlet} is not allowed: SKIN_D must be > 0 and STEPS >= 0")
+    res = min((window(src, args.events, args.threads, args.verlet) for _ in range(args.repeat)),
               key=lambda r: r["wall"])
     wall, steps, t = res["wall"], res["steps"], res["timings"]
     free_ps, all_ps = res["free"] * steps / wall, res["all"] * steps / wall
@@ -137,7 +145,8 @@ def main(argv=None):
     print(f"granjet_jet {state} t0={res['t0']:.4f}s steps={steps} threads={args.threads} "
           f"free={res['free']:.0f} fixed={res['fixed']} wall_s={wall:.2f} "
           f"free_particle_steps_per_s={free_ps:.4e} all_particle_steps_per_s={all_ps:.4e} "
-          f"rebuilds={res['rebuilds']} events={args.events}")
+          f"rebuilds={res['rebuilds']} events={args.events}"
+          + ("" if args.verlet is None else f" verlet={args.verlet[0]:g}d/{args.verlet[1]:g}"))
     phases = {"forces": t["force"], "neighbour lists": t["neighbour"],
               "  of which serial": t["neighbour_serial"], "integration": t["integrate"],
               "insertion/removal events": t.get("boundaries", 0.0),

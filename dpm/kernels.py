@@ -9,9 +9,11 @@ at every neighbour-list rebuild for memory locality):
              wht (n, W, 3) tangential springs of particle-wall contacts, wfc (n, W, 3) their
              last force on the particle (zero out of contact)
   pairs      a half Verlet list in CSR form: row a holds its neighbours b > a within
-             r_a + r_b + skin (fixed-fixed pairs excluded); hist (cap, 3) the tangential
-             spring of the pair as seen by a; pf (cap, 3) the last force on a and pdelta
-             (cap,) the overlap, both zero out of contact
+             r_a + r_b + skin (fixed-fixed pairs excluded), or, with per-particle shares
+             (CellGrid.share_time > 0), within r_a + r_b + s_a + s_b, s = share (verlet_share
+             of each free particle's speed at the rebuild, 0 for a fixed one); hist (cap, 3)
+             the tangential spring of the pair as seen by a; pf (cap, 3) the last force on a
+             and pdelta (cap,) the overlap, both zero out of contact
   blocks     block_start (m + 1): particle index ranges of m slabs of whole cell columns
              along the slowest cell axis. A pair's b lies in a's block or the next one (or,
              across a periodic seam, block 0 reaches the last block), so colouring blocks
@@ -19,8 +21,9 @@ at every neighbour-list rebuild for memory locality):
              threads touching the same particle, in an order fixed by geometry alone: the
              result is race-free and bitwise independent of the number of threads.
 
-  inner      in_k / in_b / in_count: the slots of the pairs within r_a + r_b + s_a + s_b and
-             their partner rows, kept at the start of each row. s_i (in_skin) is particle i's
+  inner      in_k / in_b / in_count / in_start: the slots of the pairs within
+             r_a + r_b + s_a + s_b and their partner rows, in CSR of their own (dense: the
+             force loop streams them whatever the outer rows' length). s_i (in_skin) is particle i's
              share of the gap, set from its speed at the refresh (inner_share: a fast particle
              gets more room, a slow one less, so slow dense flow lists few pairs that do not
              touch); in_disp its displacement then. The list is refreshed from the outer list
@@ -130,10 +133,12 @@ class NeighbourList(NamedTuple):
     start: (rows + 1,) int64 row starts; j: (cap,) int64 partner rows; hist: (cap, 3) tangential
     springs [m]; pf: (cap, 3) last force on the row's particle [N]; pdelta: (cap,) overlap [m];
     in_k: (cap,) int64 inner-list slots; in_b: (cap,) int64 their partner rows (j[in_k], so
-    the force loop reaches a partner's position with one load, not two dependent ones);
+    the force loop reaches a partner's position with one load, not two dependent ones), row a's
+    at in_start[a]..in_start[a + 1]; in_tmp: (cap, 2) int64 their staging in the outer rows;
     in_count: (rows,) int64 inner pairs per row; in_skin: (rows,) each row's share of the
     inner gap [m]; in_disp: (rows, 3) its displacement at the refresh [m]; block_start:
-    (n_blocks + 1,) int64 row ranges of the force blocks.
+    (n_blocks + 1,) int64 row ranges of the force blocks; share: (n,) each particle's share of
+    the skin [m] when the grid's share_time > 0 (0 for a fixed particle; unused otherwise).
     """
     start: np.ndarray
     j: np.ndarray
@@ -143,9 +148,12 @@ class NeighbourList(NamedTuple):
     in_k: np.ndarray
     in_b: np.ndarray
     in_count: np.ndarray
+    in_start: np.ndarray
+    in_tmp: np.ndarray
     in_skin: np.ndarray
     in_disp: np.ndarray
     block_start: np.ndarray
+    share: np.ndarray
 
 
 class CellGrid(NamedTuple):
@@ -157,6 +165,8 @@ class CellGrid(NamedTuple):
     the row starts of its cell columns (a column: the cells along the fast axis, the one with
     stride 1; column id = cell id // ncell[fast]), relative to its first row, and fixed_fc
     (fixed rows,) int64 each row's cell along the fast axis (ascending within a column).
+    share_time [s]: 0 for one skin for all (a rebuild once a particle has moved skin / 2), else
+    the time a particle's speed is given room for in its share (verlet_share).
     """
     box_lo: np.ndarray
     box_len: np.ndarray
@@ -168,6 +178,7 @@ class CellGrid(NamedTuple):
     skin: float
     fixed_col: np.ndarray
     fixed_fc: np.ndarray
+    share_time: float
 
 
 class Scratch(NamedTuple):
@@ -255,6 +266,18 @@ SCAN_CHUNKS = 256
 #: inner_skin, as with one skin for all)
 INNER_FLOOR = 16.0
 INNER_STEPS = 10.0
+
+#: verlet_share: with per-particle shares, a free particle's share of the skin is
+#: skin / SHARE_FLOOR plus what it covers in share_time at its speed, at most skin / 2
+SHARE_FLOOR = 8.0
+
+
+@njit(cache=True, inline="always")
+def verlet_share(speed, skin, share_time):
+    """A free particle's share s of the Verlet skin [m]: a pair is listed while its gap is below
+    s_a + s_b (a fixed partner's s is 0), and the list lasts until some particle has moved its
+    own share, so a slow particle gets little room and a fast one up to half the skin."""
+    return min(0.5 * skin, skin / SHARE_FLOOR + speed * share_time)
 
 
 @njit(cache=True, inline="always")
@@ -460,14 +483,15 @@ def _slide(fc, b0, b1, e, lo, hi):
 
 
 @njit(cache=True, inline="always")
-def _scan_range(b0, b1, k, base, rowcap, rows_j, xa, ya, za, ra_skin, pos, rad,
+def _scan_range(b0, b1, k, base, rowcap, rows_j, xa, ya, za, ra_skin, pos, rad, share, shared,
                 lx, ly, lz, px, py, pz):
-    """Append the particles b0 <= b < b1 within reach of a to a's row; returns the count."""
+    """Append the particles b0 <= b < b1 within reach of a (ra_skin + r_b, plus b's share if
+    shared) to a's row; returns the count."""
     for b in range(b0, b1):
         dx = _min_image(xa - pos[b, 0], lx, px)
         dy = _min_image(ya - pos[b, 1], ly, py)
         dz = _min_image(za - pos[b, 2], lz, pz)
-        rc = ra_skin + rad[b]
+        rc = ra_skin + rad[b] + share[b] if shared else ra_skin + rad[b]
         if dx * dx + dy * dy + dz * dz < rc * rc:
             if k < rowcap:
                 rows_j[base + k] = b
@@ -477,7 +501,7 @@ def _scan_range(b0, b1, k, base, rowcap, rows_j, xa, ya, za, ra_skin, pos, rad,
 
 @njit(cache=True, parallel=True)
 def _scan_pairs(nf, pos, rad, order, cxyz, col_start, fcs, fixed_col, fixed_fc, box_len, ncell,
-                stride, periodic, skin, rowcap, rows_j, counts):
+                stride, periodic, skin, share, shared, rowcap, rows_j, counts):
     """Neighbours of every free particle a within r_a + r_b + skin when the fast cell axis is
     periodic (an open one: _scan_pairs_open): the free b > a, then every fixed b (rows >= nf;
     fixed particles have no rows of their own, so no fixed-fixed pair is ever looked at). The
@@ -487,8 +511,9 @@ def _scan_pairs(nf, pos, rad, order, cxyz, col_start, fcs, fixed_col, fixed_fc, 
     of each of the (up to 3, wrapping) neighbour cells along the fast axis are found. Free b:
     columns and cells with a smaller id hold only smaller indices, so every range starts after
     a. Fixed b: the static fixed block, cell-sorted with its own column starts and fast-axis
-    cells (fixed_col, fixed_fc, relative to nf). Writes at most rowcap per row; counts holds
-    the true count."""
+    cells (fixed_col, fixed_fc, relative to nf). Reach: r_a + r_b + skin, or r_a + r_b + s_a + s_b
+    with the shares (s_b = 0 for a fixed b) if shared. Writes at most rowcap per row; counts
+    holds the true count."""
     n = nf
     fast = fast_axis(stride)
     ax1 = (fast + 1) % 3
@@ -503,7 +528,7 @@ def _scan_pairs(nf, pos, rad, order, cxyz, col_start, fcs, fixed_col, fixed_fc, 
         k = 0
         base = a * rowcap
         xa, ya, za = pos[a, 0], pos[a, 1], pos[a, 2]
-        ra_skin = rad[a] + skin
+        ra_skin = rad[a] + share[a] if shared else rad[a] + skin
         m1, u0, u1, u2 = _neighbour_cells(cxyz[oa, ax1], ncell[ax1], periodic[ax1])
         m2, w0, w1, w2 = _neighbour_cells(cxyz[oa, ax2], ncell[ax2], periodic[ax2])
         mq, q0, q1, q2 = _neighbour_cells(cxyz[oa, fast], nfast, True)
@@ -517,20 +542,21 @@ def _scan_pairs(nf, pos, rad, order, cxyz, col_start, fcs, fixed_col, fixed_fc, 
                         c = _pick(i3, q0, q1, q2)
                         b0, b1 = _window(fcs, max(s0, a + 1), e0, c, c)
                         k = _scan_range(b0, b1, k, base, rowcap, rows_j, xa, ya, za, ra_skin,
-                                        pos, rad, lx, ly, lz, px, py, pz)
+                                        pos, rad, share, shared, lx, ly, lz, px, py, pz)
                 s0, e0 = fixed_col[col], fixed_col[col + 1]
                 if e0 > s0:
                     for i3 in range(mq):
                         c = _pick(i3, q0, q1, q2)
                         b0, b1 = _window(fixed_fc, s0, e0, c, c)
                         k = _scan_range(nf + b0, nf + b1, k, base, rowcap, rows_j, xa, ya, za,
-                                        ra_skin, pos, rad, lx, ly, lz, px, py, pz)
+                                        ra_skin, pos, rad, share, False, lx, ly, lz, px, py, pz)
         counts[a] = k
 
 
 @njit(cache=True, parallel=True)
 def _scan_pairs_open(nf, pos, rad, order, cxyz, col_start, fcs, fixed_col, fixed_fc, box_len,
-                     ncell, stride, periodic, skin, rowcap, rows_j, counts, nchunks):
+                     ncell, stride, periodic, skin, share, shared, rowcap, rows_j, counts,
+                     nchunks):
     """The pair scan of _scan_pairs for an open (non-periodic) fast axis, where a particle's
     three neighbour cells along it are one range of its column, with the column searches
     shared: the particles of one cell column come in a run of rows,
@@ -589,13 +615,13 @@ def _scan_pairs_open(nf, pos, rad, order, cxyz, col_start, fcs, fixed_col, fixed
             k = 0
             base = a * rowcap
             xa, ya, za = pos[a, 0], pos[a, 1], pos[a, 2]
-            ra_skin = rad[a] + skin
+            ra_skin = rad[a] + share[a] if shared else rad[a] + skin
             for j in range(nst):
                 k = _scan_range(max(flo[j], a + 1), fhi[j], k, base, rowcap, rows_j, xa, ya, za,
-                                ra_skin, pos, rad, lx, ly, lz, px, py, pz)
+                                ra_skin, pos, rad, share, shared, lx, ly, lz, px, py, pz)
             for j in range(nst):
                 k = _scan_range(nf + xlo[j], nf + xhi[j], k, base, rowcap, rows_j, xa, ya, za,
-                                ra_skin, pos, rad, lx, ly, lz, px, py, pz)
+                                ra_skin, pos, rad, share, False, lx, ly, lz, px, py, pz)
             counts[a] = k
 
 
@@ -724,14 +750,22 @@ def rebuild(nf, parts, walls, nl, grid, scratch, istate, timers):
                   col_start, fcs, new_blocks, timers)
     _permute_particles(order[:nf], pos, vel, omg, ang, rad, mass, invm, invI, ids, wht, wfc, buf3,
                        buf1, bufi, bufw)
+    share, share_time = nl.share, grid.share_time
+    shared = share_time > 0.0
+    if shared:
+        # each particle's share from its speed now (fixed rows keep their 0); after an
+        # overflow the caller rebuilds again before the list is used, so none is kept
+        for i in prange(n):
+            sp = np.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)
+            share[i] = verlet_share(sp, skin, share_time)
     fast = fast_axis(stride)
     if periodic[fast]:
         _scan_pairs(nf, pos, rad, order, cxyz, col_start, fcs, fixed_col, fixed_fc, box_len,
-                    ncell, stride, periodic, skin, rowcap, rows_j, counts)
+                    ncell, stride, periodic, skin, share, shared, rowcap, rows_j, counts)
     else:
         _scan_pairs_open(nf, pos, rad, order, cxyz, col_start, fcs, fixed_col, fixed_fc,
-                         box_len, ncell, stride, periodic, skin, rowcap, rows_j, counts,
-                         min(max(n // 512, 1), SCAN_CHUNKS))
+                         box_len, ncell, stride, periodic, skin, share, shared, rowcap, rows_j,
+                         counts, min(max(n // 512, 1), SCAN_CHUNKS))
     t0 = _ticks()
     total = 0
     longest = 0
@@ -841,8 +875,8 @@ def remove_pairs(keep, new_index, rows, start, nbr_j, hist, pdelta, pf):
 
 
 @njit(cache=True)
-def insert_pairs(lo, hi, pos, rad, skin, reach, box_len, periodic, nbr_start, nbr_j, hist, pf,
-                 pdelta, npairs):
+def insert_pairs(lo, hi, pos, vel, disp, share, rad, skin, share_time, reach, box_len, periodic,
+                 nbr_start, nbr_j, hist, pf, pdelta, npairs):
     """The Verlet-list rows of free particles just appended as rows lo..hi-1 (the list of the
     rows before them valid): every particle within r_a + r_b + skin of a new one, found
     among those within reach of the new ones' bounding box (one pass over all rows: far less
@@ -850,6 +884,10 @@ def insert_pairs(lo, hi, pos, rad, skin, reach, box_len, periodic, nbr_start, nb
     lower row. Valid until the next rebuild: a new particle starts with no displacement and
     an old one has at most skin / 2 left, so a pair left out cannot close its skin first.
     reach: the grid's interaction range 2 r_max + skin [m], the bounding box's margin.
+    With per-particle shares (share_time > 0) the new particles get their shares (verlet_share)
+    and a pair is listed within r_a + r_b + s_a + s_b + |d_b|, d_b the old particle's
+    displacement since the rebuild: b may move s_b + |d_b| from where it is before its share
+    is spent, the new a s_a (the margin then 2 r_max + 1.5 skin).
     Returns the new pair count, or -1 when nbr_j is too short (nothing is then in use)."""
     n = pos.shape[0]
     lx, ly, lz = box_len[0], box_len[1], box_len[2]
@@ -866,8 +904,13 @@ def insert_pairs(lo, hi, pos, rad, skin, reach, box_len, periodic, nbr_start, nb
         for c in range(3):
             lo_c[c] = min(lo_c[c], pos[a, c])
             hi_c[c] = max(hi_c[c], pos[a, c])
+    shared = share_time > 0.0
+    if shared:
+        for a in range(lo, hi):
+            sp = np.sqrt(vel[a, 0] ** 2 + vel[a, 1] ** 2 + vel[a, 2] ** 2)
+            share[a] = verlet_share(sp, skin, share_time)
     mid = 0.5 * (lo_c + hi_c)
-    half = 0.5 * (hi_c - lo_c) + reach
+    half = 0.5 * (hi_c - lo_c) + (reach + 0.5 * skin if shared else reach)
     cand = np.empty(n, dtype=np.int64)
     nc = 0
     for b in range(n):
@@ -880,7 +923,7 @@ def insert_pairs(lo, hi, pos, rad, skin, reach, box_len, periodic, nbr_start, nb
     for a in range(lo, hi):
         nbr_start[a] = m
         xa, ya, za = pos[a, 0], pos[a, 1], pos[a, 2]
-        ra = rad[a] + skin
+        ra = rad[a] + share[a] if shared else rad[a] + skin
         for q in range(nc):
             b = cand[q]
             if b == a or (lo <= b < a):
@@ -888,7 +931,11 @@ def insert_pairs(lo, hi, pos, rad, skin, reach, box_len, periodic, nbr_start, nb
             dx = _min_image(xa - pos[b, 0], lx, px)
             dy = _min_image(ya - pos[b, 1], ly, py)
             dz = _min_image(za - pos[b, 2], lz, pz)
-            rc = ra + rad[b]
+            if shared:
+                rc = ra + rad[b] + share[b] + np.sqrt(disp[b, 0] ** 2 + disp[b, 1] ** 2
+                                                      + disp[b, 2] ** 2)
+            else:
+                rc = ra + rad[b]
             if dx * dx + dy * dy + dz * dz < rc * rc:
                 if m >= cap:
                     return -1
@@ -995,13 +1042,14 @@ def inner_share(speed, inner_skin, dt):
 def inner_rebuild(nf, parts, nl, grid, inner_skin, dt):
     """The inner list: the slots of the (outer) Verlet list whose pair is within
     r_a + r_b + s_a + s_b (s = inner_share of each free particle's speed, 0 for a fixed one),
-    stored in place at the start of each row. Only these can touch before some particle has
+    found row by row into the start of each outer row (in_tmp), then packed densely (in_k, in_b
+    from in_start), in the same order. Only these can touch before some particle has
     moved its share, when kick_drift flags the next refresh (pairs outside the outer list are
     the outer list's business). A pair dropped while it still held a contact has its history
     cleared, so no contact outlives its separation. Rows: the free particles (< nf)."""
     pos, vel, rad, disp = parts.pos, parts.vel, parts.rad, parts.disp
     nbr_start, nbr_j, hist, pf, pdelta = nl.start, nl.j, nl.hist, nl.pf, nl.pdelta
-    in_k, in_b, in_count = nl.in_k, nl.in_b, nl.in_count
+    in_k, in_b, in_count, in_start, in_tmp = nl.in_k, nl.in_b, nl.in_count, nl.in_start, nl.in_tmp
     in_skin, in_disp = nl.in_skin, nl.in_disp
     box_len, periodic = grid.box_len, grid.periodic
     n = nf
@@ -1024,20 +1072,31 @@ def inner_rebuild(nf, parts, nl, grid, inner_skin, dt):
             dz = _min_image(za - pos[b, 2], lz, pz)
             rc = ra + rad[b] + (in_skin[b] if b < n else 0.0)   # a fixed b never moves
             if dx * dx + dy * dy + dz * dz < rc * rc:
-                in_k[s0 + m] = k
-                in_b[s0 + m] = b
+                in_tmp[s0 + m, 0] = k
+                in_tmp[s0 + m, 1] = b
                 m += 1
             elif pdelta[k] != 0.0:
                 _end_contact(k, hist, pf, pdelta)
         in_count[a] = m
+    acc = 0
+    for a in range(n):
+        in_start[a] = acc
+        acc += in_count[a]
+    in_start[n] = acc
+    for a in prange(n):
+        s0 = nbr_start[a]
+        d0 = in_start[a]
+        for q in range(in_count[a]):
+            in_k[d0 + q] = in_tmp[s0 + q, 0]
+            in_b[d0 + q] = in_tmp[s0 + q, 1]
 
 
 @njit(cache=True)
 def _force_block(nf, lo, hi, parts, nl, grid, law, dt, update):
     pos, vel, omg, rad, invm = parts.pos, parts.vel, parts.omg, parts.rad, parts.invm
     frc, trq = parts.frc, parts.trq
-    nbr_start, hist, pf, pdelta = nl.start, nl.hist, nl.pf, nl.pdelta
-    in_k, in_b, in_count = nl.in_k, nl.in_b, nl.in_count
+    hist, pf, pdelta = nl.hist, nl.pf, nl.pdelta
+    in_k, in_b, in_start = nl.in_k, nl.in_b, nl.in_start
     box_len, periodic = grid.box_len, grid.periodic
     kn, kt, gn, gt, mu = law.kn, law.kt, law.gn, law.gt, law.mu
     mass_weighted, to_contact = law.mass_weighted, law.to_contact
@@ -1053,8 +1112,7 @@ def _force_block(nf, lo, hi, parts, nl, grid, law, dt, update):
         # same bits, without a store-to-load chain through memory per contact
         fax, fay, faz = frc[a, 0], frc[a, 1], frc[a, 2]
         tax, tay, taz = trq[a, 0], trq[a, 1], trq[a, 2]
-        s0 = nbr_start[a]
-        for q in range(s0, s0 + in_count[a]):
+        for q in range(in_start[a], in_start[a + 1]):
             b = in_b[q]
             k = in_k[q]
             dx = _min_image(xa - pos[b, 0], lx, px)
@@ -1170,7 +1228,8 @@ def wall_forces(nf, parts, walls, law, zero3, dt, update):
 @njit(cache=True, parallel=True)
 def kick_drift(nf, parts, nl, grid, g, dt, istate, fuse, angles):
     """Half kick with the current forces, drift, and clear the force accumulators; flags a
-    rebuild when any particle has moved more than half the skin since the last one.
+    rebuild when any particle has moved more than half the skin since the last one (more than
+    its share, nl.share, when grid.share_time > 0).
 
     fuse: first finish the previous step with its second half kick (same forces), as two
     separate additions, so the result is bitwise that of the unfused sequence.
@@ -1180,9 +1239,10 @@ def kick_drift(nf, parts, nl, grid, g, dt, istate, fuse, angles):
     inner list was built (nl.in_skin, nl.in_disp): the list must be refreshed if any."""
     pos, vel, omg, ang, frc, trq = parts.pos, parts.vel, parts.omg, parts.ang, parts.frc, parts.trq
     disp, mass, invm, invI = parts.disp, parts.mass, parts.invm, parts.invI
-    in_skin, in_disp = nl.in_skin, nl.in_disp
+    in_skin, in_disp, share = nl.in_skin, nl.in_disp, nl.share
     box_lo, box_len, periodic = grid.box_lo, grid.box_len, grid.periodic
     half_skin = 0.5 * grid.skin
+    shared = grid.share_time > 0.0
     n = nf
     hdt = 0.5 * dt
     thr2 = half_skin * half_skin
@@ -1216,7 +1276,7 @@ def kick_drift(nf, parts, nl, grid, g, dt, istate, fuse, angles):
                             x = 0.0
                         pos[i, c] = box_lo[c] + x
             d2 = disp[i, 0] ** 2 + disp[i, 1] ** 2 + disp[i, 2] ** 2
-            if d2 > thr2:
+            if d2 > (share[i] * share[i] if shared else thr2):
                 istate[IState.NEED_REBUILD] = 1     # every writer writes 1: the race is benign
             ex = disp[i, 0] - in_disp[i, 0]
             ey = disp[i, 1] - in_disp[i, 1]

@@ -23,7 +23,7 @@ from . import kernels as K
 from .species import Species, SpringDashpot, contact_parameters
 
 _PARTICLE_3 = ("pos", "vel", "omg", "ang", "frc", "trq", "disp")
-_PARTICLE_1 = ("rad", "mass", "invm", "invI")
+_PARTICLE_1 = ("rad", "mass", "invm", "invI", "share")
 #: the per-particle row arrays
 _ROWS = _PARTICLE_3 + _PARTICLE_1 + ("ids", "wht", "wfc")
 _PAIR_SLOTS_PER_PARTICLE = 16      # initial pair capacity; grows on overflow
@@ -66,6 +66,13 @@ class Simulation:
     skin : float or None
         Verlet-list skin, m; None uses 0.3 particle diameters. The list is rebuilt (cell
         search) when a particle has moved skin / 2.
+    share_steps : float or None
+        None or 0: one skin for all, as above. A positive number gives each free particle its
+        own share s of the skin at each rebuild, skin / 8 plus what it covers in share_steps
+        steps at its speed, at most skin / 2 (dpm.kernels.verlet_share); a pair is listed
+        within r_a + r_b + s_a + s_b and the list is rebuilt once a particle has moved its
+        share. Where a few particles are fast (a falling jet over a slow heap) the fast ones
+        get the room and the list lasts longer; the contacts are the same either way.
     inner_skin : float or None
         Largest gap of the inner list, m, in (0, skin]; None uses skin / 6. The force loop
         visits only the pairs within r_a + r_b + s_a + s_b, each share s set from the
@@ -79,7 +86,8 @@ class Simulation:
     """
 
     def __init__(self, species, domain, periodic=(False, False, False), gravity=(0.0, 0.0, 0.0),
-                 timestep=None, skin=None, threads=None, inner_skin=None, angles=True):
+                 timestep=None, skin=None, threads=None, inner_skin=None, angles=True,
+                 share_steps=None):
         if not isinstance(species, (Species, SpringDashpot)):
             raise ConfigError(f"species = {species!r} is not allowed: must be a dpm.Species or "
                              "dpm.SpringDashpot")
@@ -105,6 +113,7 @@ class Simulation:
         if not (isinstance(skin, (int, float)) and math.isfinite(skin) and skin > 0):
             raise ConfigError(f"skin = {skin!r} is not allowed: must be a finite number > 0 m")
         self.skin = float(skin)
+        self._set_share_steps(share_steps)
         self.fstate = np.array([np.inf, np.nan])
         self.set_inner_skin(self.skin / 6.0 if inner_skin is None else inner_skin)
         if threads is not None and not (
@@ -163,7 +172,7 @@ class Simulation:
             return
         cap = max(n, int(1.25 * self._scratch_cap) + 16)
         self._scratch_cap = cap
-        for name, width in (("nbr_start", cap + 1), ("in_count", cap)):
+        for name, width in (("nbr_start", cap + 1), ("in_count", cap), ("in_start", cap + 1)):
             old = getattr(self, name, None)
             new = np.zeros(width, dtype=np.int64)
             if old is not None:
@@ -188,6 +197,7 @@ class Simulation:
         self.nbr_j = np.zeros(cap, dtype=np.int64)
         self.in_k = np.zeros(cap, dtype=np.int64)
         self.in_b = np.zeros(cap, dtype=np.int64)
+        self.in_tmp = np.zeros((cap, 2), dtype=np.int64)
         self.hist = np.zeros((cap, 3))
         self.pf = np.zeros((cap, 3))
         self.pdelta = np.zeros(cap)
@@ -276,6 +286,36 @@ class Simulation:
         fx = j >= nf
         j[fx] = nf + inverse[j[fx] - nf]
 
+    def _set_share_steps(self, share_steps):
+        if share_steps is None:
+            share_steps = 0.0
+        if not (isinstance(share_steps, (int, float)) and math.isfinite(share_steps)
+                and share_steps >= 0):
+            raise ConfigError(f"share_steps = {share_steps!r} is not allowed: must be None or a "
+                              "finite number >= 0 (steps)")
+        self.share_steps = float(share_steps)
+        self._share_time = self.share_steps * self.dt
+
+    def set_verlet(self, skin, share_steps=None):
+        """Set the Verlet list's skin [m] and per-particle shares (the constructor's `skin`,
+        `share_steps`); the list is rebuilt before the next step. The contacts, and so the
+        physics, are the same; the bits of a trajectory are not (the rebuilds, which re-sort
+        the particles, come at other steps)."""
+        if not (isinstance(skin, (int, float)) and math.isfinite(skin) and skin > 0):
+            raise ConfigError(f"skin = {skin!r} is not allowed: must be a finite number > 0 m")
+        inner = float(self.fstate[K.FState.INNER_SKIN])
+        if inner > skin:
+            raise ConfigError(f"skin = {skin!r} is not allowed: must be at least the inner skin "
+                              f"{inner:.6g} m (set_inner_skin first)")
+        self._set_share_steps(share_steps)
+        self.skin = float(skin)
+        self._reach = None                  # the grid's range changes with the skin
+        rmax = float(self.rad.max()) if len(self.rad) else self.species.radius
+        if self._grid_for(rmax):
+            self._sort_fixed()
+        self._need_list = True
+        self._stale = True
+
     def set_inner_skin(self, inner_skin):
         """Set the inner list's largest gap, m, in (0, skin]; the next step refreshes it. It
         sets how often the list is refreshed, not the trajectory: the force loop visits the
@@ -324,7 +364,7 @@ class Simulation:
         zeros3 = np.zeros((k, 3))
         nw = self.wht.shape[1]
         add = dict(pos=pos, vel=vel, omg=omg, ang=zeros3, frc=zeros3, trq=zeros3, disp=zeros3,
-                   rad=rad, mass=mass, invm=invm, invI=invI, ids=new_ids,
+                   rad=rad, mass=mass, invm=invm, invI=invI, share=np.zeros(k), ids=new_ids,
                    wht=np.zeros((k, nw, 3)), wfc=np.zeros((k, nw, 3)))
         nf, kf = self.n_free, int((~fix).sum())
         # rows: [old free, new free, old fixed, new fixed]; the list's rows (free only) stay
@@ -357,7 +397,8 @@ class Simulation:
         (the caller rebuilds)."""
         for _ in range(2):
             # _grid_for has just set _reach = 2 r_max + skin for these rows
-            m = K.insert_pairs(lo, hi, self.pos, self.rad, self.skin, self._reach, self.box_len,
+            m = K.insert_pairs(lo, hi, self.pos, self.vel, self.disp, self.share, self.rad,
+                               self.skin, self._share_time, self._reach, self.box_len,
                                self.periodic, self.nbr_start, self.nbr_j, self.hist, self.pf,
                                self.pdelta, int(self.istate[K.IState.N_PAIRS]))
             if m >= 0:
@@ -471,12 +512,15 @@ class Simulation:
                         force=self.wfc)
         nl = K.NeighbourList(start=self.nbr_start, j=self.nbr_j, hist=self.hist, pf=self.pf,
                              pdelta=self.pdelta, in_k=self.in_k, in_b=self.in_b,
-                             in_count=self.in_count, in_skin=self.in_skin,
-                             in_disp=self.in_disp, block_start=self._block_start)
+                             in_count=self.in_count, in_start=self.in_start,
+                             in_tmp=self.in_tmp, in_skin=self.in_skin,
+                             in_disp=self.in_disp, block_start=self._block_start,
+                             share=self.share)
         grid = K.CellGrid(box_lo=self.box[:, 0].copy(), box_len=self.box_len,
                           cell_size=self.cell_size, ncell=self.ncell, stride=self._stride,
                           slow=self._slow, periodic=self.periodic, skin=self.skin,
-                          fixed_col=self._fixed_col, fixed_fc=self._fixed_fc)
+                          fixed_col=self._fixed_col, fixed_fc=self._fixed_fc,
+                          share_time=self._share_time)
         return parts, walls, nl, grid
 
     def _scratch(self):
@@ -825,8 +869,8 @@ class Simulation:
         d["box"] = self.box.copy()
         d["periodic"] = self.periodic.copy()
         d["gravity"] = self.gravity.copy()
-        d["scalars"] = np.array([self.dt, self.skin, self.time, self.fstate[K.FState.INNER_SKIN]],
-                                dtype=float)
+        d["scalars"] = np.array([self.dt, self.skin, self.time, self.fstate[K.FState.INNER_SKIN],
+                                 self.share_steps], dtype=float)
         d["counters"] = np.array([self.step_count, self._next_id, int(self._stale),
                                   -1 if self.threads is None else self.threads,
                                   int(self.track_angles), self.n_free, int(self._need_list),
@@ -847,7 +891,9 @@ class Simulation:
             v = float(raw)
             kw[f.name] = None if (f.name == "timestep_hint" and math.isnan(v)) else v
         species = species_cls(**kw)
-        dt, skin, t, inner_skin = (float(x) for x in d["scalars"])
+        # a checkpoint from before per-particle shares has 4 scalars (one skin for all)
+        sc = [float(x) for x in d["scalars"]] + [0.0]
+        dt, skin, t, inner_skin, share_steps = sc[:5]
         counters = [int(x) for x in d["counters"]]
         if len(counters) < 8 or counters[7] != cls.LAYOUT:
             raise ConfigError("this checkpoint was written by an older granjet (particle rows "
@@ -857,11 +903,14 @@ class Simulation:
         sim = cls(species, domain=d["box"], periodic=tuple(bool(p) for p in d["periodic"]),
                   gravity=d["gravity"], timestep=dt, skin=skin,
                   threads=None if threads < 0 else threads, inner_skin=inner_skin,
-                  angles=bool(angles))
+                  angles=bool(angles), share_steps=share_steps)
         rad = np.asarray(d["a_rad"])
         sim.rad = rad
         sim._grid_for(float(rad.max()) if len(rad) else species.radius)   # as when saved
         for k in cls._STATE_ARRAYS:
+            if k == "share" and "a_share" not in d:       # written before per-particle shares
+                sim.share = np.zeros(len(rad))
+                continue
             setattr(sim, k, np.array(d[f"a_{k}"]))
         n = len(sim.ids)
         sim.n_free, sim._need_list = n_free, bool(need_list)
@@ -877,6 +926,7 @@ class Simulation:
             full[:len(a)] = a
             setattr(sim, k, full)
         sim.in_b = sim.nbr_j[sim.in_k]      # the inner list's partners (not saved: derived)
+        sim.in_tmp = np.zeros((cap, 2), dtype=np.int64)
         # the inner list's shares are not saved: refresh it (its timing is not in the trajectory)
         sim.fstate[K.FState.MOVED] = np.inf
         sim._new_j = np.zeros(cap, dtype=np.int64)

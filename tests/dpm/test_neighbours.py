@@ -87,8 +87,11 @@ def test_inner_list_is_the_pairs_within_the_speed_shares(n, seed, frac_fixed):
     share[:nf] = np.minimum(0.15, 0.3 / K.INNER_FLOOR + speed * K.INNER_STEPS * sim.dt)
     np.testing.assert_allclose(sim.in_skin[:nf], share[:nf], rtol=1e-15)
     a = np.repeat(np.arange(nf), sim.in_count[:nf])
-    b = np.concatenate([sim.in_b[sim.nbr_start[r]:sim.nbr_start[r] + sim.in_count[r]]
-                        for r in range(nf)] + [np.zeros(0, dtype=np.int64)])
+    np.testing.assert_array_equal(np.diff(sim.in_start[:nf + 1]), sim.in_count[:nf])
+    b = sim.in_b[:sim.in_start[nf]]
+    # the dense inner rows are the outer rows' pairs, in their order
+    np.testing.assert_array_equal(b, sim.nbr_j[sim.in_k[:sim.in_start[nf]]])
+    assert np.all(np.diff(sim.in_k[:sim.in_start[nf]]) > 0)
     got = {(min(i, j), max(i, j)) for i, j in zip(a.tolist(), b.tolist())}
     gap = (np.linalg.norm(sim.pos[:, None] - sim.pos[None], axis=-1)
            - sim.rad[:, None] - sim.rad[None, :])
