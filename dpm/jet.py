@@ -27,13 +27,20 @@ from .config import funnel_geometry as _funnel_geometry_uncached
 
 _GEOMETRY: dict = {}
 
-#: the inner list's largest pair gap as a fraction of the Verlet skin (the core's default is
-#: 1/6): each particle's share of it grows with its speed (dpm.kernels.inner_share), from
-#: 11 um for the slow plate flow to 90 um for the falling column (~1 m/s, 8 um a step), which
-#: then lasts ~11 steps, about as long as the Verlet list. The choice cannot change the
-#: trajectory (the force loop visits the same contacts in the same order);
-#: tests/dpm/test_determinism.py checks it bitwise. Measured: docs/performance.md.
-INNER_SKIN = 1.0
+#: the inner list's largest pair gap in particle diameters: each particle's share of it grows
+#: with its speed (dpm.kernels.inner_share), from 11 um for the slow plate flow to 90 um for
+#: the falling column (~1 m/s, 8 um a step; d = 0.6 mm), which then lasts ~11 steps. The
+#: choice cannot change the trajectory (the force loop visits the same contacts in the same
+#: order); tests/dpm/test_determinism.py checks it bitwise. Measured: docs/performance.md.
+INNER_SKIN_D = 0.3
+
+#: a new jet's Verlet skin in particle diameters and its per-particle shares
+#: (dpm.Simulation's skin, share_steps): the falling column and the sheet (a few percent of the
+#: particles, ~1 m/s) get up to skin / 2, the slow heap skin / 8 plus its speed's 30 steps, so
+#: the list lasts ~25 steps at the thesis's late state where one skin of 0.3 d for all lasted
+#: ~10 (docs/performance.md). A resumed run keeps the settings it was started with.
+VERLET_SKIN_D = 0.8
+VERLET_SHARE_STEPS = 30
 
 
 def funnel_geometry(cfg: JetConfig) -> dict:
@@ -431,8 +438,8 @@ class JetScenario:
                  arrived: np.ndarray | None = None, probe_acc=None):
         self.cfg = cfg
         self.sim = sim
-        # built or resumed, the jet's inner skin (not part of the trajectory: INNER_SKIN)
-        sim.set_inner_skin(INNER_SKIN * sim.skin)
+        # built or resumed, the jet's inner skin (not part of the trajectory: INNER_SKIN_D)
+        sim.set_inner_skin(min(INNER_SKIN_D * sim.species.diameter, sim.skin))
         self.rng = rng
         self.counters = (dict(inserted=0, removed=0, outlet=0, events=0) if counters is None
                          else dict(counters))
@@ -456,7 +463,8 @@ class JetScenario:
                               gt_over_gn=s.gt_over_gn)
         sim = dpm.Simulation(species, domain=simulation_box(cfg), periodic=(False, False, False),
                              gravity=cfg.gravity_vector, timestep=cfg.timestep,
-                             threads=cfg.run.threads or None)
+                             threads=cfg.run.threads or None,
+                             skin=VERLET_SKIN_D * s.diameter, share_steps=VERLET_SHARE_STEPS)
         base_rng = np.random.default_rng([cfg.run.seed, 0])
         n_fixed = 0
         if cfg.base.rough:

@@ -47,7 +47,7 @@ def test_chute_benchmark_positions_bitwise_identical_for_1_and_2_threads(two_thr
 
 def test_inner_skin_sets_the_cost_not_the_trajectory():
     """The force loop visits the same contacts in the same order whatever the inner skin; only
-    how often the inner list is refreshed changes (dpm.jet.INNER_SKIN relies on this)."""
+    how often the inner list is refreshed changes (dpm.jet.INNER_SKIN_D relies on this)."""
     runs = []
     for frac in (1 / 6, 1 / 2, 1.0):
         sim = _bed(None, seed=2)
