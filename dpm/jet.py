@@ -177,13 +177,20 @@ def funnel_ring_positions(cfg: JetConfig) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(out), np.concatenate(ring)
 
 
-def funnel_local(cfg: JetConfig, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Axial height s above the outlet plane and radial distance from the axis, m."""
+def funnel_local(cfg: JetConfig, positions: np.ndarray,
+                 s_min: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Axial height s above the outlet plane and radial distance from the axis, m. With s_min
+    [m], the radial distance only where s > s_min (inf elsewhere): a jet's events ask about
+    the funnel, and most particles lie far below it."""
     geo = funnel_geometry(cfg)
     up, _, _ = _funnel_frame(cfg.zeta)
     rel = np.asarray(positions) - np.asarray(geo["outlet"])
     s = rel @ up
-    radial = np.linalg.norm(rel - s[:, None] * up, axis=1)
+    if s_min is None:
+        return s, np.linalg.norm(rel - s[:, None] * up, axis=1)
+    radial = np.full(len(s), np.inf)
+    above = s > s_min
+    radial[above] = np.linalg.norm(rel[above] - s[above, None] * up, axis=1)
     return s, radial
 
 
@@ -590,12 +597,17 @@ class JetScenario:
                 self.sim.remove_rows(np.flatnonzero(out))
                 ids, pos = ids[~out], pos[~out]
             self.counters["removed"] += len(removed)
-            local = funnel_local(cfg, pos)              # for both uses below
+            # for both uses below, which test s > 0 and s > (fill region's bottom) - 2 d
+            s_min = min(0.0, fill_region(cfg)[0] - 2 * cfg.species.diameter)
+            local = funnel_local(cfg, pos, s_min=s_min)
             now_in = self._ids_in_funnel(ids, local)
-            passed = np.setdiff1d(self.in_funnel_ids, now_in, assume_unique=True)
-            # not the removed ones (the last event's funnel ids were all free then, and only
-            # events remove: a search among this event's removals, not all free ids)
-            passed = passed[~np.isin(passed, removed)]
+            # the last event's funnel ids neither in the funnel now nor removed (the last
+            # event's funnel ids were all free then, and only events remove): masks by id
+            gone = np.ones(int(max(ids.max(initial=0), removed.max(initial=0),
+                                   self.in_funnel_ids.max(initial=0))) + 1, dtype=bool)
+            gone[now_in] = False
+            gone[removed] = False
+            passed = self.in_funnel_ids[gone[self.in_funnel_ids]]
             self.counters["outlet"] += len(passed)
             new_ids = self.top_up(pos, local)
             # inserted particles are in the fill region, above the outlet plane by construction

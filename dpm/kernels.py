@@ -845,16 +845,38 @@ def compact_rows(keep, a, first):
     return m
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def remove_pairs(keep, new_index, rows, start, nbr_j, hist, pdelta, pf):
     """Drop from the pair list every pair with a removed particle (keep[i] false), in place:
     the kept pairs keep their order and history, their partners are renumbered by new_index
     (the kept particle's new row) and their last force is cleared (the caller refreshes it).
     rows: the list's rows before the removal. Returns (kept rows, kept pairs); start is
-    rewritten for the kept rows and padded with the pair count up to its end."""
-    m = 0
-    r = 0
+    rewritten for the kept rows and padded with the pair count up to its end.
+
+    The rows before the first one that loses a pair (or is removed) keep every slot where it
+    is: they are only renumbered, in parallel; the compaction starts there (a jet removes
+    rows at the plate's end, the last ones in cell order)."""
+    hit = np.zeros(rows, dtype=np.bool_)
+    for a in prange(rows):
+        if not keep[a]:
+            hit[a] = True
+        else:
+            for k in range(start[a], start[a + 1]):
+                if not keep[nbr_j[k]]:
+                    hit[a] = True
+                    break
+    r0 = rows
     for a in range(rows):
+        if hit[a]:
+            r0 = a
+            break
+    for k in prange(start[r0]):
+        nbr_j[k] = new_index[nbr_j[k]]
+        for c in range(3):
+            pf[k, c] = 0.0
+    m = start[r0]
+    r = r0
+    for a in range(r0, rows):
         s0, s1 = start[a], start[a + 1]      # read before row r <= a is rewritten
         if not keep[a]:
             continue

@@ -138,13 +138,30 @@ def _remove_pairs_numpy(keep, rows, start, nbr_j, hist, pdelta):
             pdelta[:npairs][keep_pair])
 
 
-def test_remove_pairs_kernel_matches_a_numpy_compaction():
+@pytest.mark.parametrize("where", ["anywhere", "last rows", "one late partner"])
+def test_remove_pairs_kernel_matches_a_numpy_compaction(where):
+    # anywhere: 20 % of the free and fixed particles, the first row too (the compaction
+    # starts at row 0); the last rows (as a jet's plate end): the rows before them are only
+    # renumbered; one late partner: one free particle whose own row is late but which is a
+    # partner in earlier rows
     sim = _bed_on_base()
     sim.run(steps=500)
     rows = int(sim.istate[K.IState.LIST_ROWS])
     rng = np.random.default_rng(3)
-    keep = rng.random(len(sim.ids)) > 0.2          # free and fixed particles go
-    keep[0] = False                                 # the first row too
+    if where == "anywhere":
+        keep = rng.random(len(sim.ids)) > 0.2
+        keep[0] = False
+    else:
+        keep = np.ones(len(sim.ids), dtype=bool)
+        if where == "last rows":
+            keep[rows - rows // 20:rows] = False
+            keep[rows + 3] = False                  # and a fixed particle
+        else:
+            j = sim.nbr_j[:int(sim.istate[K.IState.N_PAIRS])]
+            keep[int(j[j < rows].max())] = False     # the last free row that is a partner
+        firsts = [a for a in range(rows) if not keep[a] or not keep[
+            sim.nbr_j[sim.nbr_start[a]:sim.nbr_start[a + 1]]].all()]
+        assert firsts[0] > rows // 2                # most rows are only renumbered
     start, j, hist, delta = (a.copy() for a in (sim.nbr_start, sim.nbr_j, sim.hist, sim.pdelta))
     pf = sim.pf.copy()
     ref = _remove_pairs_numpy(keep, rows, start, j, hist, delta)
