@@ -48,6 +48,23 @@ def test_base_beyond_jamming_raises_naming_the_key():
         J.rough_base_positions((0, 0.01), (0, 0.01), 1e-3, 0.53, np.random.default_rng(0), 2)
 
 
+def test_funnel_local_with_s_min_is_the_same_where_asked():
+    # the events' form: the radial distance only above s_min, inf below; the same bits where
+    # it is computed, so the masks the events build from it are unchanged
+    cfg = C.load_config(preset="thesis-steady")
+    rng = np.random.default_rng(5)
+    lo, hi = np.array([0.0, 0.0, 0.0]), np.array([0.25, 0.15, 0.12])
+    pos = lo + rng.random((5000, 3)) * (hi - lo)
+    s, radial = J.funnel_local(cfg, pos)
+    s_min = -0.01
+    s2, radial2 = J.funnel_local(cfg, pos, s_min=s_min)
+    np.testing.assert_array_equal(s2, s)
+    above = s > s_min
+    assert 0 < above.sum() < len(s)
+    np.testing.assert_array_equal(radial2[above], radial[above])
+    assert np.all(np.isinf(radial2[~above]))
+
+
 def test_funnel_rings_geometry():
     cfg = C.load_config(preset="thesis-steady")
     p, ring = J.funnel_ring_positions(cfg)
