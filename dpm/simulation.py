@@ -309,7 +309,6 @@ class Simulation:
                               f"{inner:.6g} m (set_inner_skin first)")
         self._set_share_steps(share_steps)
         self.skin = float(skin)
-        self._reach = None                  # the grid's range changes with the skin
         rmax = float(self.rad.max()) if len(self.rad) else self.species.radius
         if self._grid_for(rmax):
             self._sort_fixed()

@@ -204,6 +204,22 @@ def _brute_pairs(sim, reach):
     return {tuple(sorted((int(ids[i]), int(ids[j])))) for i, j in zip(a, b)}
 
 
+def _free_spots(sim, n, seed=11):
+    """Up to n (at least 4) positions in _bed_on_base's box that overlap no particle nor each
+    other, drawn from a fixed seed: (k, 3)."""
+    rng = np.random.default_rng(seed)
+    pos, dmax = sim.positions, 2 * sim.radii.max()
+    spots = []
+    for c in rng.random((4000, 3)) * [0.011, 0.011, 0.008] + [0.0005, 0.0005, 0.001]:
+        if (np.all(np.linalg.norm(pos - c, axis=1) > dmax * 1.0001)
+                and all(np.linalg.norm(c - q) > dmax * 1.0001 for q in spots)):
+            spots.append(c)
+        if len(spots) == n:
+            break
+    assert len(spots) >= 4
+    return np.array(spots)
+
+
 def test_free_insertion_extends_the_list_without_a_rebuild():
     """Free particles inserted into a valid list get their own rows (kernels.insert_pairs),
     no rebuild: right after it the list holds every pair within r_a + r_b + skin of a new
@@ -214,21 +230,11 @@ def test_free_insertion_extends_the_list_without_a_rebuild():
         sim = _bed_on_base(n_free=300)
         sim.run(steps=1500)
         listed_before = {tuple(p) for p in sim.neighbour_pairs().tolist()}
-        # up to 8 positions in the bed that overlap nobody (the same in both runs)
-        rng = np.random.default_rng(11)
-        pos, dmax = sim.positions, 2 * sim.radii.max()
-        free_new = []
-        for c in rng.random((4000, 3)) * [0.011, 0.011, 0.008] + [0.0005, 0.0005, 0.001]:
-            if (np.all(np.linalg.norm(pos - c, axis=1) > dmax * 1.0001)
-                    and all(np.linalg.norm(c - q) > dmax * 1.0001 for q in free_new)):
-                free_new.append(c)
-            if len(free_new) == 8:
-                break
-        assert len(free_new) >= 4
+        free_new = _free_spots(sim, 8)              # the same in both runs
         rebuilds = sim.rebuilds
         if rebuild:
             sim._need_list = True                   # the reference: a full rebuild
-        ids = sim.add_particles(np.array(free_new))
+        ids = sim.add_particles(free_new)
         listed = {tuple(p) for p in sim.neighbour_pairs().tolist()}
         if not rebuild:
             assert sim.rebuilds == rebuilds         # no rebuild for a free insertion

@@ -65,6 +65,21 @@ def test_list_follows_motion_across_periodic_faces():
     assert np.all((x >= np.array(box)[:, 0]) & (x < np.array(box)[:, 1]))
 
 
+def random_speeds_system(n, seed, frac_fixed, **sim_kw):
+    """n unit spheres scattered in a 5^3 box (a fraction fixed), slow and fast ones (speeds
+    ~0.01 and ~1), skin 0.4, inner skin 0.3, dt 0.02, lists built; sim_kw go to Simulation."""
+    sp = dpm.Species(diameter=1.0, density=1.0, collision_time=1.0, restitution=0.8, friction=0.3)
+    rng = np.random.default_rng(seed)
+    box = np.array([[0.0, 5.0], [0.0, 5.0], [0.0, 5.0]])
+    sim = dpm.Simulation(sp, domain=box, skin=0.4, inner_skin=0.3, timestep=0.02, **sim_kw)
+    pos = rng.random((n, 3)) * 5.0
+    fixed = rng.random(n) < frac_fixed
+    vel = rng.normal(0.0, 1.0, (n, 3)) * rng.choice([0.01, 1.0], (n, 1))
+    sim.add_particles(pos, velocities=vel, fixed=fixed)
+    sim._refresh()
+    return sim
+
+
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(n=st.integers(2, 80), seed=st.integers(0, 2**31 - 1), frac_fixed=st.floats(0, 0.5))
 def test_inner_list_is_the_pairs_within_the_speed_shares(n, seed, frac_fixed):
@@ -72,15 +87,7 @@ def test_inner_list_is_the_pairs_within_the_speed_shares(n, seed, frac_fixed):
     # from the particle's speed (dpm.kernels.inner_share; 0 for a fixed particle), and a
     # particle that moves more than its share flags the next refresh
     from dpm import kernels as K
-    sp = dpm.Species(diameter=1.0, density=1.0, collision_time=1.0, restitution=0.8, friction=0.3)
-    rng = np.random.default_rng(seed)
-    box = np.array([[0.0, 5.0], [0.0, 5.0], [0.0, 5.0]])
-    sim = dpm.Simulation(sp, domain=box, skin=0.4, inner_skin=0.3, timestep=0.02)
-    pos = rng.random((n, 3)) * 5.0
-    fixed = rng.random(n) < frac_fixed
-    vel = rng.normal(0.0, 1.0, (n, 3)) * rng.choice([0.01, 1.0], (n, 1))
-    sim.add_particles(pos, velocities=vel, fixed=fixed)
-    sim._refresh()
+    sim = random_speeds_system(n, seed, frac_fixed)
     nf = sim.n_free
     share = np.zeros(len(sim.ids))
     speed = np.linalg.norm(sim.vel[:nf], axis=1)

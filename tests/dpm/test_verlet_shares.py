@@ -16,21 +16,14 @@ from hypothesis import strategies as st
 
 import dpm
 from dpm import kernels as K
-from tests.dpm.test_fixed_and_events import _bed_on_base, _brute_pairs
+from tests.dpm.test_fixed_and_events import _bed_on_base, _brute_pairs, _free_spots
+from tests.dpm.test_neighbours import random_speeds_system
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(n=st.integers(2, 80), seed=st.integers(0, 2**31 - 1), frac_fixed=st.floats(0, 0.5))
 def test_list_is_the_pairs_within_the_shares(n, seed, frac_fixed):
-    sp = dpm.Species(diameter=1.0, density=1.0, collision_time=1.0, restitution=0.8, friction=0.3)
-    rng = np.random.default_rng(seed)
-    box = np.array([[0.0, 5.0], [0.0, 5.0], [0.0, 5.0]])
-    sim = dpm.Simulation(sp, domain=box, skin=0.4, inner_skin=0.3, timestep=0.02, share_steps=5)
-    pos = rng.random((n, 3)) * 5.0
-    fixed = rng.random(n) < frac_fixed
-    vel = rng.normal(0.0, 1.0, (n, 3)) * rng.choice([0.01, 1.0], (n, 1))
-    sim.add_particles(pos, velocities=vel, fixed=fixed)
-    sim._refresh()
+    sim = random_speeds_system(n, seed, frac_fixed, share_steps=5)
     nf = sim.n_free
     share = np.zeros(len(sim.ids))
     speed = np.linalg.norm(sim.vel[:nf], axis=1)
@@ -57,19 +50,11 @@ def test_list_is_the_pairs_within_the_shares(n, seed, frac_fixed):
         assert sim.istate[K.IState.NEED_REBUILD] == flagged
 
 
-def _insert_free(sim, n, seed=11):
-    """Up to n free particles at places in the bed that overlap nobody; their ids."""
-    rng = np.random.default_rng(seed)
-    pos, dmax = sim.positions, 2 * sim.radii.max()
-    new = []
-    for c in rng.random((4000, 3)) * [0.011, 0.011, 0.008] + [0.0005, 0.0005, 0.001]:
-        if (np.all(np.linalg.norm(pos - c, axis=1) > dmax * 1.0001)
-                and all(np.linalg.norm(c - q) > dmax * 1.0001 for q in new)):
-            new.append(c)
-        if len(new) == n:
-            break
-    assert len(new) >= 4
-    return sim.add_particles(np.array(new), velocities=np.tile([0.0, 0.0, -0.9], (len(new), 1)))
+def _insert_free(sim, n):
+    """Up to n free particles falling at 0.9 m/s at places in the bed that overlap nobody;
+    their ids."""
+    new = _free_spots(sim, n)
+    return sim.add_particles(new, velocities=np.tile([0.0, 0.0, -0.9], (len(new), 1)))
 
 
 def test_every_contact_is_listed_and_the_run_follows_one_skin():
