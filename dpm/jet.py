@@ -501,6 +501,9 @@ class JetScenario:
         ids, pos, vel = self.sim.free_state()
         return ids.copy(), pos.copy(), vel.copy()
 
+    #: how far outside the fill region, in particle diameters, a centre can overlap an insertion
+    FILL_MARGIN_D = 2.0
+
     def _ids_in_funnel(self, ids, local):
         s, radial = local
         geo = funnel_geometry(self.cfg)
@@ -510,11 +513,16 @@ class JetScenario:
     def _near_fill(self, pos, local=None):
         """Mask of centres close enough to the fill region to overlap an insertion candidate
         (local: funnel_local(cfg, pos), if the caller has it)."""
-        cfg, d = self.cfg, self.cfg.species.diameter
+        cfg, m = self.cfg, self.FILL_MARGIN_D * self.cfg.species.diameter
         s, radial = funnel_local(cfg, pos) if local is None else local
         s_lo, s_hi = fill_region(cfg)
-        return ((s > s_lo - 2 * d) & (s < s_hi + 2 * d)
-                & (radial < funnel_geometry(cfg)["ring_radii"][0] + 2 * d))
+        return ((s > s_lo - m) & (s < s_hi + m)
+                & (radial < funnel_geometry(cfg)["ring_radii"][0] + m))
+
+    def _funnel_s_min(self) -> float:
+        """The axial height [m] above which _ids_in_funnel (s > 0) and _near_fill look at the
+        radial distance: funnel_local's s_min for both."""
+        return min(0.0, fill_region(self.cfg)[0] - self.FILL_MARGIN_D * self.cfg.species.diameter)
 
     def top_up(self, free_pos: np.ndarray | None = None, local=None) -> np.ndarray:
         """Insert particles at random non-overlapping positions in the fill region; returns
@@ -597,9 +605,7 @@ class JetScenario:
                 self.sim.remove_rows(np.flatnonzero(out))
                 ids, pos = ids[~out], pos[~out]
             self.counters["removed"] += len(removed)
-            # for both uses below, which test s > 0 and s > (fill region's bottom) - 2 d
-            s_min = min(0.0, fill_region(cfg)[0] - 2 * cfg.species.diameter)
-            local = funnel_local(cfg, pos, s_min=s_min)
+            local = funnel_local(cfg, pos, s_min=self._funnel_s_min())    # for both uses below
             now_in = self._ids_in_funnel(ids, local)
             # the last event's funnel ids neither in the funnel now nor removed (the last
             # event's funnel ids were all free then, and only events remove): masks by id
