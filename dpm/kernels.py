@@ -932,41 +932,99 @@ def insert_pairs(lo, hi, pos, vel, disp, share, rad, skin, share_time, reach, bo
             sp = np.sqrt(vel[a, 0] ** 2 + vel[a, 1] ** 2 + vel[a, 2] ** 2)
             share[a] = verlet_share(sp, skin, share_time)
     mid = 0.5 * (lo_c + hi_c)
-    half = 0.5 * (hi_c - lo_c) + (reach + 0.5 * skin if shared else reach)
+    margin = reach + 0.5 * skin if shared else reach     # bounds every pair's rc below
+    half = 0.5 * (hi_c - lo_c) + margin
     cand = np.empty(n, dtype=np.int64)
+    u = np.empty((n, 3))           # a candidate's min-image offset from mid (its grid place)
     nc = 0
     for b in range(n):
-        if (abs(_min_image(pos[b, 0] - mid[0], lx, px)) <= half[0]
-                and abs(_min_image(pos[b, 1] - mid[1], ly, py)) <= half[1]
-                and abs(_min_image(pos[b, 2] - mid[2], lz, pz)) <= half[2]):
+        ux = _min_image(pos[b, 0] - mid[0], lx, px)
+        uy = _min_image(pos[b, 1] - mid[1], ly, py)
+        uz = _min_image(pos[b, 2] - mid[2], lz, pz)
+        if abs(ux) <= half[0] and abs(uy) <= half[1] and abs(uz) <= half[2]:
             cand[nc] = b
+            u[nc, 0] = ux
+            u[nc, 1] = uy
+            u[nc, 2] = uz
             nc += 1
+    # the candidates in cells of side >= margin over the box (the kinetic case's funnel holds
+    # ~10^5 of them: a test of each against every new particle took 16 ms an event, the
+    # cells 1.5 ms). One cell along a periodic axis the box nearly spans, where offsets from mid
+    # need not be a pair's min image; elsewhere a pair closer than margin is in neighbouring
+    # cells. Each row is then sorted: its pairs in row order, as a scan of the candidates
+    # gives them (the force sums' order, so the trajectory, unchanged).
+    ncell = np.empty(3, dtype=np.int64)
+    side = np.empty(3)
+    for c in range(3):
+        span = 2.0 * half[c]
+        wraps = periodic[c] and span + 2.0 * margin >= box_len[c]
+        ncell[c] = 1 if wraps else max(1, int(span / margin))
+    while ncell[0] * ncell[1] * ncell[2] > 2 * nc + 64:
+        for c in range(3):
+            ncell[c] = max(1, ncell[c] // 2)
+    for c in range(3):
+        side[c] = 2.0 * half[c] / ncell[c]
+    nxyz = ncell[0] * ncell[1] * ncell[2]
+    cstart = np.zeros(nxyz + 1, dtype=np.int64)
+    ccell = np.empty(nc, dtype=np.int64)
+    for q in range(nc):
+        ix = min(max(int((u[q, 0] + half[0]) / side[0]), 0), ncell[0] - 1)
+        iy = min(max(int((u[q, 1] + half[1]) / side[1]), 0), ncell[1] - 1)
+        iz = min(max(int((u[q, 2] + half[2]) / side[2]), 0), ncell[2] - 1)
+        ccell[q] = (ix * ncell[1] + iy) * ncell[2] + iz
+        cstart[ccell[q] + 1] += 1
+    for k in range(nxyz):
+        cstart[k + 1] += cstart[k]
+    fill = cstart[:-1].copy()
+    items = np.empty(nc, dtype=np.int64)
+    for q in range(nc):
+        items[fill[ccell[q]]] = cand[q]
+        fill[ccell[q]] += 1
     m = npairs
     for a in range(lo, hi):
         nbr_start[a] = m
         xa, ya, za = pos[a, 0], pos[a, 1], pos[a, 2]
         ra = rad[a] + share[a] if shared else rad[a] + skin
-        for q in range(nc):
-            b = cand[q]
-            if b == a or (lo <= b < a):
-                continue
-            dx = _min_image(xa - pos[b, 0], lx, px)
-            dy = _min_image(ya - pos[b, 1], ly, py)
-            dz = _min_image(za - pos[b, 2], lz, pz)
-            if shared:
-                rc = ra + rad[b] + share[b] + np.sqrt(disp[b, 0] ** 2 + disp[b, 1] ** 2
-                                                      + disp[b, 2] ** 2)
-            else:
-                rc = ra + rad[b]
-            if dx * dx + dy * dy + dz * dz < rc * rc:
-                if m >= cap:
-                    return -1
-                nbr_j[m] = b
-                for c in range(3):
-                    hist[m, c] = 0.0
-                    pf[m, c] = 0.0
-                pdelta[m] = 0.0
-                m += 1
+        cx = min(max(int((_min_image(xa - mid[0], lx, px) + half[0]) / side[0]), 0),
+                 ncell[0] - 1)
+        cy = min(max(int((_min_image(ya - mid[1], ly, py) + half[1]) / side[1]), 0),
+                 ncell[1] - 1)
+        cz = min(max(int((_min_image(za - mid[2], lz, pz) + half[2]) / side[2]), 0),
+                 ncell[2] - 1)
+        for ix in range(max(cx - 1, 0), min(cx + 2, ncell[0])):
+            for iy in range(max(cy - 1, 0), min(cy + 2, ncell[1])):
+                for iz in range(max(cz - 1, 0), min(cz + 2, ncell[2])):
+                    k = (ix * ncell[1] + iy) * ncell[2] + iz
+                    for q in range(cstart[k], cstart[k + 1]):
+                        b = items[q]
+                        if b == a or (lo <= b < a):
+                            continue
+                        dx = _min_image(xa - pos[b, 0], lx, px)
+                        dy = _min_image(ya - pos[b, 1], ly, py)
+                        dz = _min_image(za - pos[b, 2], lz, pz)
+                        if shared:
+                            rc = ra + rad[b] + share[b] + np.sqrt(
+                                disp[b, 0] ** 2 + disp[b, 1] ** 2 + disp[b, 2] ** 2)
+                        else:
+                            rc = ra + rad[b]
+                        if dx * dx + dy * dy + dz * dz < rc * rc:
+                            if m >= cap:
+                                return -1
+                            nbr_j[m] = b
+                            m += 1
+        # the row in row order (insertion sort: a new particle has a few partners)
+        for p in range(nbr_start[a] + 1, m):
+            b = nbr_j[p]
+            q = p - 1
+            while q >= nbr_start[a] and nbr_j[q] > b:
+                nbr_j[q + 1] = nbr_j[q]
+                q -= 1
+            nbr_j[q + 1] = b
+        for p in range(nbr_start[a], m):
+            for c in range(3):
+                hist[p, c] = 0.0
+                pf[p, c] = 0.0
+            pdelta[p] = 0.0
     nbr_start[hi] = m
     return m
 

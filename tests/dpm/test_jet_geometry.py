@@ -135,6 +135,30 @@ def test_accept_non_overlapping_is_greedy_in_order():
     assert J.accept_non_overlapping(cand, existing, d).tolist() == [0, 2]
 
 
+def _accept_reference(cand, existing, d):
+    """accept_non_overlapping by a scan: in order, keep a candidate at least d from every
+    existing centre and every kept candidate."""
+    kept, centres = [], list(existing)
+    for i, c in enumerate(cand):
+        if all(np.sum((c - q) ** 2) >= d * d for q in centres):
+            kept.append(i)
+            centres.append(c)
+    return kept
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_accept_non_overlapping_equals_a_scan(seed):
+    # the cell grid gives the scan's choice: dense clouds (many conflicts), existing centres
+    # inside and outside the candidates' box, the cell count capped for a sparse one
+    rng = np.random.default_rng(seed)
+    d = 0.1
+    for n_ex, n_c, size in ((400, 150, 1.0), (50, 300, 0.8), (0, 200, 0.6), (30, 40, 20.0)):
+        existing = rng.uniform(-0.2, size + 0.2, (n_ex, 3))
+        cand = rng.uniform(0.0, size, (n_c, 3))
+        assert (J.accept_non_overlapping(cand, existing, d).tolist()
+                == _accept_reference(cand, existing, d))
+
+
 def test_outside_and_section_flux():
     cfg = C.load_config(preset="smoke")
     p = np.array([[0.0, 0.02, 0.01], [-0.02, 0.02, 0.0], [0.0, 0.05, 0.0], [0.1, 0.0, 0.0]])

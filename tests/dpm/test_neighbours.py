@@ -1,5 +1,6 @@
 """The cell-sorted Verlet list finds exactly the pairs a brute-force search finds."""
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -112,3 +113,61 @@ def test_inner_list_is_the_pairs_within_the_speed_shares(n, seed, frac_fixed):
         parts, _, nl, grid = sim._kernel_args()
         stale = K.kick_drift(nf, parts, nl, grid, np.zeros(3), 0.0, sim.istate, False, False)
         assert stale == 1
+
+
+def _insert_pairs_reference(lo, hi, pos, disp, share, rad, skin, shared, box_len, periodic):
+    """kernels.insert_pairs's rows by an O(N) scan per new row: every b (not a, not a new
+    row below a) within rc of a, in row order."""
+    rows = []
+    for a in range(lo, hi):
+        dv = pos[a] - pos
+        for c in range(3):
+            if periodic[c]:
+                dv[:, c] -= box_len[c] * np.round(dv[:, c] / box_len[c])
+        if shared:
+            rc = rad[a] + share[a] + rad + share + np.linalg.norm(disp, axis=1)
+        else:
+            rc = rad[a] + skin + rad
+        ok = (dv**2).sum(axis=1) < rc**2
+        b = np.arange(len(pos))
+        ok &= (b != a) & ~((b >= lo) & (b < a))
+        rows.append(b[ok])
+    return rows
+
+
+@pytest.mark.parametrize("shared", [False, True])
+@pytest.mark.parametrize("periodic", [(True, True, False), (False, False, False)])
+def test_insert_pairs_equals_a_scan(shared, periodic):
+    # the kernel's cell grid over the new rows' box gives the rows a scan of every particle
+    # gives, pair for pair and in the same order: a cluster of new rows whose box reaches
+    # across the periodic x face, in a box whose y axis the cluster spans (one cell along it)
+    from dpm import kernels as K
+    rng = np.random.default_rng(7)
+    r, skin = 0.5e-3, 0.4e-3
+    box_len = np.array([0.05, 0.004, 0.02])
+    n_old, k = 6000, 40
+    old = rng.uniform(0, 1, (n_old, 3)) * box_len
+    new = np.column_stack([rng.uniform(0.044, 0.0499, k),
+                           rng.uniform(0, box_len[1], k), rng.uniform(0.008, 0.012, k)])
+    pos = np.vstack([old, new])
+    n = len(pos)
+    rad = np.full(n, r) * rng.uniform(0.6, 1.0, n)
+    vel = rng.normal(0, 0.5, (n, 3))
+    share = np.where(np.arange(n) < n_old, rng.uniform(0, 0.5 * skin, n), 0.0)
+    # an old particle has moved at most its share since the rebuild
+    disp = rng.normal(0, 1, (n, 3))
+    disp *= (share * rng.uniform(0, 1, n) / np.linalg.norm(disp, axis=1))[:, None]
+    cap = 40 * k
+    nbr_start = np.zeros(n + 1, dtype=np.int64)
+    nbr_j = np.full(cap, -1, dtype=np.int64)
+    hist, pf, pdelta = np.ones((cap, 3)), np.ones((cap, 3)), np.ones(cap)
+    m = K.insert_pairs(n_old, n, pos, vel, disp, share, rad, skin, 2e-3 if shared else 0.0,
+                       2 * r + skin, box_len, np.array(periodic), nbr_start, nbr_j, hist, pf,
+                       pdelta, 0)
+    assert m > 0
+    ref = _insert_pairs_reference(n_old, n, pos, disp, share, rad, skin, shared, box_len,
+                                  periodic)
+    assert sum(len(x) for x in ref) == m
+    for a, want in zip(range(n_old, n), ref):
+        np.testing.assert_array_equal(nbr_j[nbr_start[a]:nbr_start[a + 1]], want)
+    assert not hist[:m].any() and not pf[:m].any() and not pdelta[:m].any()
