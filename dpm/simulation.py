@@ -596,14 +596,16 @@ class Simulation:
             while done_total < nsteps:
                 tick0, sec0 = K.read_ticks(), _time.perf_counter()
                 parts, walls, nl, grid = self._kernel_args()
+                row_cap = int(self.istate[K.IState.ROW_CAP])
                 done = K.advance(nsteps - done_total, self.n_free, parts, walls, nl, grid,
                                  self._scratch(), self._law, self.gravity, self._zero3, self.dt,
                                  self.track_angles, self.fstate, self.istate, self._timers)
                 self._cal += (K.read_ticks() - tick0, _time.perf_counter() - sec0)
                 done_total += done
-                if done_total < nsteps:                  # pair list overflowed mid-step
-                    self._grow(K.Status.ROW_OVERFLOW if self.istate[K.IState.ROW_CAP] * self.n_free
-                               > len(self._rows_j) else K.Status.OVERFLOW)
+                if done_total < nsteps:                  # a rebuild overflowed mid-step
+                    # the rebuild raises ROW_CAP only for a row overflow (to the longest row)
+                    self._grow(K.Status.ROW_OVERFLOW
+                               if self.istate[K.IState.ROW_CAP] > row_cap else K.Status.OVERFLOW)
         self.step_count += nsteps
         self.time = self.step_count * self.dt
 

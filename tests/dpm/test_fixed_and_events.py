@@ -394,3 +394,27 @@ def test_removal_by_row_names_bad_rows(rows):
     with pytest.raises(dpm.ConfigError, match="rows = .* not allowed"):
         sim.remove_rows(rows)
     assert sim.n_particles == n
+
+
+def test_a_row_overflow_mid_run_grows_the_rows_not_the_pairs():
+    # a rebuild inside the step loop whose longest row exceeds the row scratch: the scratch
+    # grows (with room to spare) and the pair arrays keep their size; the trajectory is the
+    # one that had the room from the start
+    from dpm import kernels as K
+    runs = []
+    for squeeze in (False, True):
+        sim = _bed_on_base(n_free=300)
+        sim.run(steps=200)
+        cap, rebuilds = sim.nbr_j.shape[0], sim.rebuilds
+        if squeeze:
+            sim.istate[K.IState.ROW_CAP] = 2            # shorter than the bed's rows
+        sim.run(steps=1500)
+        assert sim.rebuilds > rebuilds + 2
+        lengths = np.diff(sim.nbr_start[:sim.n_free + 1])
+        assert sim.istate[K.IState.ROW_CAP] >= lengths.max()
+        if squeeze:
+            assert sim.istate[K.IState.ROW_CAP] > lengths.max()     # room for the next one
+            assert sim.nbr_j.shape[0] == cap
+        runs.append(sim)
+    np.testing.assert_array_equal(runs[0].positions, runs[1].positions)
+    np.testing.assert_array_equal(runs[0].velocities, runs[1].velocities)
