@@ -144,7 +144,6 @@ class Simulation:
         self._need_list = True         # ... and the neighbour list rebuilt first
         self.n_free = 0                # rows [0, n_free) free, [n_free, n) fixed
         self._scratch_cap = -1
-        self._fixed_start = np.zeros(2, dtype=np.int64)
         self._row_bufs: dict[str, np.ndarray] = {}     # spare-row buffers (_insert_rows)
         self._alloc_particles(0)
         self._alloc_pairs(0)
@@ -247,7 +246,6 @@ class Simulation:
         ncolumns = int(np.prod(ncell)) // int(ncell[self._fast_axis()])
         self._col_start = np.zeros(ncolumns + 1, dtype=np.int64)
         # _sort_fixed fills them
-        self._fixed_start = np.zeros(int(np.prod(ncell)) + 1, dtype=np.int64)
         self._fixed_col = np.zeros(ncolumns + 1, dtype=np.int64)
         self._fixed_fc = np.zeros(0, dtype=np.int64)
         self._reach = reach
@@ -266,7 +264,6 @@ class Simulation:
         start = np.zeros(int(np.prod(self.ncell)) + 1, dtype=np.int64)
         K.sort_block(self.pos[nf:], self.box[:, 0].copy(), self.cell_size, self.ncell,
                      self._stride, self.periodic, order, start)
-        self._fixed_start = start
         moved = not (m == 0 or np.array_equal(order, np.arange(m)))
         if moved:
             for name in _ROWS:
@@ -848,7 +845,7 @@ class Simulation:
     _STATE_ARRAYS = (_PARTICLE_3 + _PARTICLE_1 + ("ids", "wht", "wfc", "nbr_start", "nbr_j",
                      "hist", "pf", "pdelta", "istate", "_walls_n", "_walls_p",
                      "_timers", "_cal", "_refresh_s", "_block_start", "in_k",
-                     "in_count", "fstate", "_fixed_start"))
+                     "in_count", "fstate"))
     #: layout of the rows in a checkpoint: 2 = free block first, fixed block cell-sorted
     LAYOUT = 2
 
