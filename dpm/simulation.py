@@ -851,13 +851,13 @@ class Simulation:
 
     def state_dict(self):
         """Everything needed to continue bitwise identically, as a dict of numpy arrays."""
-        d = {f"a_{k}": np.array(getattr(self, k)) for k in self._STATE_ARRAYS}
-        # the row arrays have spare capacity (grown in steps): keep only the rows in use
-        d["a_nbr_start"] = self.nbr_start[:self.n_free + 1].copy()
-        d["a_in_count"] = self.in_count[:self.n_free].copy()
+        # the row and pair arrays have spare capacity (grown in steps): only what is in use is
+        # copied (a copy of the whole capacity first cost GBs at the kinetic jet's size)
         npairs = int(self.istate[K.IState.N_PAIRS])
-        for k in ("nbr_j", "hist", "pf", "pdelta", "in_k"):     # pair slots in use only
-            d[f"a_{k}"] = getattr(self, k)[:npairs].copy()
+        in_use = dict(nbr_start=self.n_free + 1, in_count=self.n_free, nbr_j=npairs,
+                      hist=npairs, pf=npairs, pdelta=npairs, in_k=npairs)
+        d = {f"a_{k}": np.array(getattr(self, k)[:in_use[k]] if k in in_use
+                                else getattr(self, k)) for k in self._STATE_ARRAYS}
         d["pair_capacity"] = np.array(self.nbr_j.shape[0], dtype=np.int64)
         d["species_kind"] = np.array(type(self.species).__name__)
         for f in dataclasses.fields(self.species):
