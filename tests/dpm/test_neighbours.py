@@ -135,9 +135,9 @@ def _insert_pairs_reference(lo, hi, pos, disp, share, rad, skin, shared, box_len
     return rows
 
 
-@pytest.mark.parametrize("shared", [False, True])
+@pytest.mark.parametrize("with_shares", [False, True])
 @pytest.mark.parametrize("periodic", [(True, True, False), (False, False, False)])
-def test_insert_pairs_equals_a_scan(shared, periodic):
+def test_insert_pairs_equals_a_scan(with_shares, periodic):
     # the kernel's cell grid over the new rows' box gives the rows a scan of every particle
     # gives, pair for pair and in the same order: a cluster of new rows whose box reaches
     # across the periodic x face, in a box whose y axis the cluster spans (one cell along it)
@@ -161,11 +161,11 @@ def test_insert_pairs_equals_a_scan(shared, periodic):
     nbr_start = np.zeros(n + 1, dtype=np.int64)
     nbr_j = np.full(cap, -1, dtype=np.int64)
     hist, pf, pdelta = np.ones((cap, 3)), np.ones((cap, 3)), np.ones(cap)
-    m = K.insert_pairs(n_old, n, pos, vel, disp, share, rad, skin, 2e-3 if shared else 0.0,
+    m = K.insert_pairs(n_old, n, pos, vel, disp, share, rad, skin, 2e-3 if with_shares else 0.0,
                        2 * r + skin, box_len, np.array(periodic), nbr_start, nbr_j, hist, pf,
                        pdelta, 0)
     assert m > 0
-    ref = _insert_pairs_reference(n_old, n, pos, disp, share, rad, skin, shared, box_len,
+    ref = _insert_pairs_reference(n_old, n, pos, disp, share, rad, skin, with_shares, box_len,
                                   periodic)
     assert sum(len(x) for x in ref) == m
     for a, want in zip(range(n_old, n), ref):
