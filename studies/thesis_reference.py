@@ -172,8 +172,10 @@ def reduce_run(run_dir: Path, out: Path, average: float, windows: int = 4,
                        *(["--phi-box", *(repr(float(v)) for v in phi_box)] if phi_box else []),
                        "--t-start", repr(t_end - average), "--t-end", repr(t_end),
                        "--windows", str(windows), "--single"])
-    if rc != 0:
-        raise RuntimeError(f"granjet compare {run_dir} failed with exit code {rc}")
+    if rc != 0:                     # compare has printed what was wrong; nothing is replaced
+        shutil.rmtree(work, ignore_errors=True)
+        raise GranjetError(f"the reduction of {run_dir} stopped: its coarse-graining (granjet "
+                           f"compare) exited with status {rc}; {out} is unchanged")
     cg = json.loads((work / "cg" / "metrics.json").read_text())
     fields = read_fields(work / "cg" / "dpm_fields.nc")
     shutil.move(work / "cg" / "dpm_fields.nc", work / "fields.nc")

@@ -94,7 +94,7 @@ def test_a_phi_box_off_the_plate_is_refused_before_the_run(tmp_path, capsys, box
     assert not run.exists()
 
 
-def test_the_reduction_is_given_the_phi_box(tmp_path):
+def test_the_reduction_is_given_the_phi_box(tmp_path, capsys):
     run, out = tmp_path / "run", tmp_path / "ref"
     base = ["--preset", "smoke", "--run-dir", str(run), "--out", str(out), "--average", "0.05",
             "--windows", "2", "--phi", "0.55"]
@@ -105,3 +105,13 @@ def test_the_reduction_is_given_the_phi_box(tmp_path):
     assert R.main(base + ["--reduce-only", "--phi-box", "0.03", "0.06", "0.01", "0.03"]) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["coarse_graining"]["phi_box_m"] == [0.03, 0.06, 0.01, 0.03]
+    # phi 'auto' on that thin flow: the coarse-graining's own error, a status, no traceback,
+    # the folder as it was and no work folder left
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    capsys.readouterr()
+    assert R.main(base[:-2] + ["--reduce-only"]) == 2
+    err = capsys.readouterr().err
+    assert "phi" in err and "--phi VALUE" in err and "Traceback" not in err
+    assert "unchanged" in err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert not out.with_name(out.name + ".tmp").exists()
