@@ -2,7 +2,7 @@
 ``reference/thesis-steady/``).
 
     granjet thesis-reference [--preset thesis-steady] [--run-dir runs/PRESET]
-                             [--out results/PRESET] [--average 0.5] [--restart]
+                             [--out results/PRESET] [--average 0.5] [--dx M] [--restart]
                              [--reduce-only | --interim]
     granjet thesis-reference --out reference/thesis-steady    # regenerate the committed folder
     granjet thesis-reference --preset thesis-29deg --out reference/thesis-29deg
@@ -16,9 +16,11 @@ committed folder: writing over it takes naming it.
    checkpoint that cannot be resumed stops with an error naming it unless --restart. Writers:
    snapshots every 0.01 s (what the coarse-graining reads), diagnostics, energies; the big
    MercuryDPM text files and ParaView files are off.
-2. Coarse-grains the last --average seconds as the thesis did (``granjet compare``: w = 2.5 mm,
-   phi from (5.5) in the thesis's box for the case (:data:`PHI_BOXES`: x 0.10-0.15, y 0.05-0.10
-   m; for ``thesis-hf75`` x > 0.14 m, whose region reaches past x = 0.10 m), time-averaged, the
+2. Coarse-grains the last --average seconds as the thesis did (``granjet compare``: w = 2.5 mm
+   on a 1 mm grid, 2 mm for ``thesis-kinetic``'s larger plate (:data:`DX`), phi from (5.5) in
+   the thesis's box for the case (:data:`PHI_BOXES`: x 0.10-0.15, y 0.05-0.10 m; for
+   ``thesis-hf75`` x > 0.14 m, whose region reaches past x = 0.10 m) or, for
+   ``thesis-kinetic``, the thesis's 0.516 (:data:`PHI_VALUES`), time-averaged, the
    cell-count mask (5.13) for the steady-state error maps (5.12), only the flow on the plate),
    with the shock metrics and their spread over independent time windows.
 3. Writes OUT (all files together < 5 MB; the folder is replaced as a whole): ``fields.nc``
@@ -53,6 +55,14 @@ WRITERS = ["output.data_interval=0", "output.fstat_interval=0", "output.vtk_inte
 MAX_BYTES = 5 * 1024 * 1024
 DIAG_STRIDE = 5
 PHI_BOXES = {"thesis-hf75": (0.14, 0.25, 0.05, 0.10)}
+PHI_VALUES = {"thesis-kinetic": "0.516"}
+"""--phi of the presets whose case the thesis reduced with a given volume fraction: the highly
+kinetic jet with the main case's 0.516 (§5.9.5; it is not steady, and no box of it is the
+dense steady flow (5.5) needs)."""
+DX = {"thesis-kinetic": 0.002}
+"""--dx [m] of the presets whose plate is larger than the main case's: the kinetic case's
+0.60 x 0.25 m plate at 1 mm is 150,000 cells, whose fields alone exceed the folder's 5 MB
+(7.1 MB at t = 0.5 s); 2 mm is still finer than the kernel's w = 2.5 mm."""
 """(x0, x1, y0, y1) [m] of the box for the typical volume fraction (5.5) of the presets whose
 case the thesis measured elsewhere than in its main box (x 0.10-0.15, y 0.05-0.10 m, granjet
 compare's default): at H_f = 75 mm in x > 0.14 m, 0.05 <= y <= 0.10 m (§5.8.2; the region's
@@ -142,11 +152,11 @@ def checkpoint_summary(run_dir: Path) -> dict:
 
 def reduce_run(run_dir: Path, out: Path, average: float, windows: int = 4,
                phi: str = "auto", command: str = "", interim: bool = False,
-               phi_box: tuple | None = None) -> dict:
+               phi_box: tuple | None = None, dx: float = 0.001) -> dict:
     """Coarse-grain and measure the run's last `average` seconds into the folder `out`
     (with `interim`, the seconds before the last checkpoint of a run not yet finished); phi
     'auto' is (5.5) averaged over `phi_box` = (x0, x1, y0, y1) [m] (None: granjet compare's
-    default, the thesis's main box)."""
+    default, the thesis's main box); dx [m] the grid's spacing."""
     from compare.cli import main as compare_main
     from dpm.runner import CONFIG, DIAGNOSTICS, INPUTS, SUMMARY, read_diagnostics, read_run_log
     from granjet.fields import read_fields
@@ -171,6 +181,7 @@ def reduce_run(run_dir: Path, out: Path, average: float, windows: int = 4,
     rc = compare_main([str(run_dir), "--out", str(work / "cg"), "--phi", phi,
                        *(["--phi-box", *(repr(float(v)) for v in phi_box)] if phi_box else []),
                        "--t-start", repr(t_end - average), "--t-end", repr(t_end),
+                       "--dx", repr(float(dx)),
                        "--windows", str(windows), "--single"])
     if rc != 0:                     # compare has printed what was wrong; nothing is replaced
         shutil.rmtree(work, ignore_errors=True)
@@ -252,9 +263,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--windows", type=int, default=4,
                     help="independent time windows for the metrics' error bars "
                          "(default %(default)s)")
-    ap.add_argument("--phi", default="auto",
-                    help="typical volume fraction, or 'auto': (5.5) in --phi-box "
-                         "(default %(default)s)")
+    ap.add_argument("--phi", default=None,
+                    help="typical volume fraction, or 'auto': (5.5) in --phi-box (default "
+                         "auto; for thesis-kinetic 0.516, the thesis's value for that case)")
+    ap.add_argument("--dx", type=float, default=None,
+                    help="grid spacing of the coarse-grained fields [m] (default 0.001; for "
+                         "thesis-kinetic, whose plate is 0.60 x 0.25 m, 0.002)")
     ap.add_argument("--phi-box", type=float, nargs=4, metavar=("X0", "X1", "Y0", "Y1"),
                     default=None,
                     help="box for phi 'auto' [m] (default the thesis's box for the case: "
@@ -280,6 +294,8 @@ def with_defaults(args):
     args.run_dir = args.run_dir or Path("runs") / args.preset
     args.out = args.out or Path("results") / args.preset
     args.phi_box = tuple(args.phi_box) if args.phi_box else PHI_BOXES.get(args.preset)
+    args.phi = args.phi or PHI_VALUES.get(args.preset, "auto")
+    args.dx = DX.get(args.preset, 0.001) if args.dx is None else args.dx
     return args
 
 
@@ -288,6 +304,8 @@ def main(argv=None) -> int:
     args = with_defaults(ap.parse_args(argv))
     if not (math.isfinite(args.average) and args.average > 0):
         ap.error(f"--average = {args.average} is not allowed: must be > 0 s")
+    if not (math.isfinite(args.dx) and 0 < args.dx <= 0.01):
+        ap.error(f"--dx = {args.dx} is not allowed: must be in (0, 0.01] m")
     try:
         if args.phi_box is not None:
             check_phi_box(args.phi_box, run_config(args.preset, args.set))
@@ -295,7 +313,7 @@ def main(argv=None) -> int:
             run_to_end(args.run_dir, args.preset, args.set, restart=args.restart)
         command = " ".join([ap.prog] + list(sys.argv[1:] if argv is None else argv))
         m = reduce_run(args.run_dir, args.out, args.average, args.windows, args.phi, command,
-                       interim=args.interim, phi_box=args.phi_box)
+                       interim=args.interim, phi_box=args.phi_box, dx=args.dx)
     except CheckpointError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

@@ -82,6 +82,20 @@ def test_phi_box_is_the_thesis_box_of_the_case():
     R.check_phi_box(R.PHI_BOXES["thesis-hf75"], R.run_config("thesis-hf75", []))
 
 
+def test_the_kinetic_case_is_reduced_with_the_thesis_phi_on_a_coarser_grid(tmp_path, capsys):
+    p = R.build_parser()
+    a = R.with_defaults(p.parse_args(["--preset", "thesis-kinetic"]))
+    assert (a.phi, a.dx, a.phi_box) == ("0.516", 0.002, None)
+    a = R.with_defaults(p.parse_args(["--preset", "thesis-kinetic", "--phi", "auto", "--dx",
+                                      "0.001"]))
+    assert (a.phi, a.dx) == ("auto", 0.001)
+    a = R.with_defaults(p.parse_args([]))
+    assert (a.phi, a.dx) == ("auto", 0.001)
+    with pytest.raises(SystemExit):
+        R.main(["--preset", "smoke", "--run-dir", str(tmp_path / "r"), "--dx", "0"])
+    assert "--dx = 0.0 is not allowed" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("box", [["0.05", "0.02", "0.0", "0.04"],     # X0 > X1
                                  ["0.0", "0.09", "0.0", "0.04"],      # past the plate's end
                                  ["0.0", "0.05", "-0.01", "0.04"]])   # off its side
@@ -102,9 +116,11 @@ def test_the_reduction_is_given_the_phi_box(tmp_path, capsys):
     m = json.loads((out / "metrics.json").read_text())
     assert m["coarse_graining"]["phi_box_m"] != [0.03, 0.06, 0.01, 0.03]
     # (the smoke flow is too thin for phi 'auto'; the box is recorded with the given phi)
-    assert R.main(base + ["--reduce-only", "--phi-box", "0.03", "0.06", "0.01", "0.03"]) == 0
+    assert R.main(base + ["--reduce-only", "--phi-box", "0.03", "0.06", "0.01", "0.03",
+                          "--dx", "0.002"]) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["coarse_graining"]["phi_box_m"] == [0.03, 0.06, 0.01, 0.03]
+    assert m["coarse_graining"]["dx_m"] == 0.002
     # phi 'auto' on that thin flow: the coarse-graining's own error, a status, no traceback,
     # the folder as it was and no work folder left
     before = {p.name: p.read_bytes() for p in out.iterdir()}
