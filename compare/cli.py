@@ -26,6 +26,7 @@ import json
 import math
 import sys
 import time as _time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -99,7 +100,29 @@ def _snapshots(args):
         with np.load(p) as z:
             times.append(float(z["time"]))
     keep = _window(np.array(times), args)
-    return [load_snapshot(paths[k]) for k in keep]
+    return LazySnapshots([paths[k] for k in keep])
+
+
+class LazySnapshots(Sequence):
+    """Snapshot files read when used, the last one read kept: the reduction passes over them
+    once, so memory holds one snapshot, not the window's (the kinetic jet's 0.5 s window is 51
+    snapshots of up to ~1.2 million particles each, ~12 GB at once)."""
+
+    def __init__(self, paths):
+        self.paths = list(paths)
+        self._last = (None, None)
+
+    def __len__(self):
+        return len(self.paths)
+
+    def __getitem__(self, k):
+        if isinstance(k, slice):
+            return LazySnapshots(self.paths[k])
+        k = range(len(self.paths))[k]                  # negative indices, IndexError
+        if self._last[0] != k:
+            self._last = (None, None)                   # the old one freed before the read
+            self._last = (k, load_snapshot(self.paths[k]))
+        return self._last[1]
 
 
 def _window(times: np.ndarray, args) -> np.ndarray:

@@ -1073,7 +1073,7 @@ def reduce_plate_flow(snaps, grid: CGGrid, params: CGParams, *, z_cut: float,
                               "inclination_deg; set column_fraction = 0 to keep the column")
         cvz = column_vz(s0["fall_height_m"], s0["inclination_deg"],
                         float(np.linalg.norm(s0["gravity"])), column_fraction)
-    flow = [plate_flow(s, z_cut, column_vz=cvz) for s in snaps]
+    flow = (plate_flow(s, z_cut, column_vz=cvz) for s in snaps)    # one snapshot at a time
     rule = PLATE_FLOW_RULE + ("; " + COLUMN_RULE.format(fraction=column_fraction)
                               if cvz is not None else "")
     attrs = dict(attrs or {}, plate_flow_rule=rule, z_cut_m=z_cut, base_layer_m=base_layer,

@@ -182,6 +182,14 @@ def test_cli_on_a_synthetic_run_dir(tmp_path):
     assert json.loads(json.dumps(again)) == res1["dpm"]
     # bad input fails loud with the parameter named
     assert main([str(tmp_path / "nowhere"), "--out", str(out)]) == 2
+    # the window's snapshots are read as used, one held at a time, as a sequence
+    from compare.cli import LazySnapshots
+    lazy = LazySnapshots(sorted(run.glob("snap_*.npz")))
+    assert len(lazy) == 2 and lazy[-1]["time"] == 0.1 and lazy[-1] is lazy[1]
+    assert lazy[0]["time"] == 0.0 and lazy._last[0] == 0       # the other one let go
+    assert [sn["time"] for sn in lazy] == [0.0, 0.1] and len(lazy[1:]) == 1
+    with pytest.raises(IndexError):
+        lazy[2]
 
 
 def test_cli_phi_that_cannot_be_estimated_is_a_clear_error(tmp_path, capsys):
