@@ -55,6 +55,10 @@ WRITERS = ["output.data_interval=0", "output.fstat_interval=0", "output.vtk_inte
 MAX_BYTES = 5 * 1024 * 1024
 DIAG_STRIDE = 5
 PHI_BOXES = {"thesis-hf75": (0.14, 0.25, 0.05, 0.10)}
+"""(x0, x1, y0, y1) [m] of the box for the typical volume fraction (5.5) of the presets whose
+case the thesis measured elsewhere than in its main box (x 0.10-0.15, y 0.05-0.10 m, granjet
+compare's default): at H_f = 75 mm in x > 0.14 m, 0.05 <= y <= 0.10 m (§5.8.2; the region's
+lowest point is at x = 0.091 m, so the main box would hold its jump), to the plate's end."""
 PHI_VALUES = {"thesis-kinetic": "0.516"}
 """--phi of the presets whose case the thesis reduced with a given volume fraction: the highly
 kinetic jet with the main case's 0.516 (§5.9.5; it is not steady, and no box of it is the
@@ -63,10 +67,6 @@ DX = {"thesis-kinetic": 0.002}
 """--dx [m] of the presets whose plate is larger than the main case's: the kinetic case's
 0.60 x 0.25 m plate at 1 mm is 150,000 cells, whose fields alone exceed the folder's 5 MB
 (7.1 MB at t = 0.5 s); 2 mm is still finer than the kernel's w = 2.5 mm."""
-"""(x0, x1, y0, y1) [m] of the box for the typical volume fraction (5.5) of the presets whose
-case the thesis measured elsewhere than in its main box (x 0.10-0.15, y 0.05-0.10 m, granjet
-compare's default): at H_f = 75 mm in x > 0.14 m, 0.05 <= y <= 0.10 m (§5.8.2; the region's
-lowest point is at x = 0.091 m, so the main box would hold its jump), to the plate's end."""
 
 
 def run_config(preset: str, overrides: list[str]):
