@@ -66,7 +66,11 @@ dense steady flow (5.5) needs)."""
 DX = {"thesis-kinetic": 0.002}
 """--dx [m] of the presets whose plate is larger than the main case's: the kinetic case's
 0.60 x 0.25 m plate at 1 mm is 150,000 cells, whose fields alone exceed the folder's 5 MB
-(7.1 MB at t = 0.5 s); 2 mm is still finer than the kernel's w = 2.5 mm."""
+(``--interim --average 0.1``: 7.1 MB at t = 0.5 s; 5.2 MB at t = 0.68 s on 70,000 cells of
+it); at 2 mm 2.7 MB at t = 0.68 s, and 2 mm is still finer than the kernel's w = 2.5 mm. The
+thesis kept 1 mm on a smaller domain (§5.9.5), which --extent gives where the region's size
+is known: the jump strength (``jump_gradient``) grows as the cells shrink, so it compares
+with the thesis's 350 mm/m only at 1 mm."""
 
 
 def run_config(preset: str, overrides: list[str]):
@@ -76,13 +80,13 @@ def run_config(preset: str, overrides: list[str]):
     return load_config(preset=preset, overrides=WRITERS + list(overrides))
 
 
-def check_phi_box(box, cfg) -> None:
-    """Refuse, before the run, a phi box that is not a box inside the run's plate (the
-    reduction would fail only after hours of running)."""
+def check_phi_box(box, cfg, option: str = "phi-box") -> None:
+    """Refuse, before the run, a phi box (or, with option="extent", a grid extent) that is not
+    a box inside the run's plate (the reduction would fail only after hours of running)."""
     (px0, px1), (py0, py1) = cfg.domain.x, cfg.domain.y
     x0, x1, y0, y1 = box
     if not (all(map(math.isfinite, box)) and px0 <= x0 < x1 <= px1 and py0 <= y0 < y1 <= py1):
-        raise ConfigError(f"phi-box = {list(box)} m is not allowed: needs X0 < X1 within the "
+        raise ConfigError(f"{option} = {list(box)} m is not allowed: needs X0 < X1 within the "
                           f"plate's x [{px0:g}, {px1:g}] m and Y0 < Y1 within its y "
                           f"[{py0:g}, {py1:g}] m")
 
@@ -152,11 +156,13 @@ def checkpoint_summary(run_dir: Path) -> dict:
 
 def reduce_run(run_dir: Path, out: Path, average: float, windows: int = 4,
                phi: str = "auto", command: str = "", interim: bool = False,
-               phi_box: tuple | None = None, dx: float = 0.001) -> dict:
+               phi_box: tuple | None = None, dx: float = 0.001,
+               extent: tuple | None = None) -> dict:
     """Coarse-grain and measure the run's last `average` seconds into the folder `out`
     (with `interim`, the seconds before the last checkpoint of a run not yet finished); phi
     'auto' is (5.5) averaged over `phi_box` = (x0, x1, y0, y1) [m] (None: granjet compare's
-    default, the thesis's main box); dx [m] the grid's spacing."""
+    default, the thesis's main box); dx [m] the grid's spacing, extent (x0, x1, y0, y1) [m] its
+    domain (None: the run's box)."""
     from compare.cli import main as compare_main
     from dpm.runner import CONFIG, DIAGNOSTICS, INPUTS, SUMMARY, read_diagnostics, read_run_log
     from granjet.fields import read_fields
@@ -182,6 +188,7 @@ def reduce_run(run_dir: Path, out: Path, average: float, windows: int = 4,
                        *(["--phi-box", *(repr(float(v)) for v in phi_box)] if phi_box else []),
                        "--t-start", repr(t_end - average), "--t-end", repr(t_end),
                        "--dx", repr(float(dx)),
+                       *(["--extent", *(repr(float(v)) for v in extent)] if extent else []),
                        "--windows", str(windows), "--single"])
     if rc != 0:                     # compare has printed what was wrong; nothing is replaced
         shutil.rmtree(work, ignore_errors=True)
@@ -269,6 +276,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--dx", type=float, default=None,
                     help="grid spacing of the coarse-grained fields [m] (default 0.001; for "
                          "thesis-kinetic, whose plate is 0.60 x 0.25 m, 0.002)")
+    ap.add_argument("--extent", type=float, nargs=4, metavar=("X0", "X1", "Y0", "Y1"),
+                    default=None,
+                    help="domain of the coarse-grained fields [m], inside the plate (default "
+                         "the whole plate)")
     ap.add_argument("--phi-box", type=float, nargs=4, metavar=("X0", "X1", "Y0", "Y1"),
                     default=None,
                     help="box for phi 'auto' [m] (default the thesis's box for the case: "
@@ -296,6 +307,7 @@ def with_defaults(args):
     args.phi_box = tuple(args.phi_box) if args.phi_box else PHI_BOXES.get(args.preset)
     args.phi = args.phi or PHI_VALUES.get(args.preset, "auto")
     args.dx = DX.get(args.preset, 0.001) if args.dx is None else args.dx
+    args.extent = tuple(args.extent) if args.extent else None
     return args
 
 
@@ -307,13 +319,15 @@ def main(argv=None) -> int:
     if not (math.isfinite(args.dx) and 0 < args.dx <= 0.01):
         ap.error(f"--dx = {args.dx} is not allowed: must be in (0, 0.01] m")
     try:
-        if args.phi_box is not None:
-            check_phi_box(args.phi_box, run_config(args.preset, args.set))
+        for option, box in (("phi-box", args.phi_box), ("extent", args.extent)):
+            if box is not None:
+                check_phi_box(box, run_config(args.preset, args.set), option)
         if not (args.reduce_only or args.interim):
             run_to_end(args.run_dir, args.preset, args.set, restart=args.restart)
         command = " ".join([ap.prog] + list(sys.argv[1:] if argv is None else argv))
         m = reduce_run(args.run_dir, args.out, args.average, args.windows, args.phi, command,
-                       interim=args.interim, phi_box=args.phi_box, dx=args.dx)
+                       interim=args.interim, phi_box=args.phi_box, dx=args.dx,
+                       extent=args.extent)
     except CheckpointError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

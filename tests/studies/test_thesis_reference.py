@@ -85,15 +85,19 @@ def test_phi_box_is_the_thesis_box_of_the_case():
 def test_the_kinetic_case_is_reduced_with_the_thesis_phi_on_a_coarser_grid(tmp_path, capsys):
     p = R.build_parser()
     a = R.with_defaults(p.parse_args(["--preset", "thesis-kinetic"]))
-    assert (a.phi, a.dx, a.phi_box) == ("0.516", 0.002, None)
+    assert (a.phi, a.dx, a.phi_box, a.extent) == ("0.516", 0.002, None, None)
     a = R.with_defaults(p.parse_args(["--preset", "thesis-kinetic", "--phi", "auto", "--dx",
-                                      "0.001"]))
-    assert (a.phi, a.dx) == ("auto", 0.001)
+                                      "0.002", "--extent", "-0.3", "0.2", "0.0", "0.25"]))
+    assert (a.phi, a.dx, a.extent) == ("auto", 0.002, (-0.3, 0.2, 0.0, 0.25))
     a = R.with_defaults(p.parse_args([]))
-    assert (a.phi, a.dx) == ("auto", 0.001)
+    assert (a.phi, a.dx, a.extent) == ("auto", 0.001, None)
     with pytest.raises(SystemExit):
         R.main(["--preset", "smoke", "--run-dir", str(tmp_path / "r"), "--dx", "0"])
     assert "--dx = 0.0 is not allowed" in capsys.readouterr().err
+    # an extent off the plate is refused before the run
+    assert R.main(["--preset", "smoke", "--run-dir", str(tmp_path / "r"), "--extent", "0.0",
+                   "0.5", "0.0", "0.04"]) == 2
+    assert "extent" in capsys.readouterr().err and not (tmp_path / "r").exists()
 
 
 @pytest.mark.parametrize("box", [["0.05", "0.02", "0.0", "0.04"],     # X0 > X1
@@ -117,10 +121,12 @@ def test_the_reduction_is_given_the_phi_box(tmp_path, capsys):
     assert m["coarse_graining"]["phi_box_m"] != [0.03, 0.06, 0.01, 0.03]
     # (the smoke flow is too thin for phi 'auto'; the box is recorded with the given phi)
     assert R.main(base + ["--reduce-only", "--phi-box", "0.03", "0.06", "0.01", "0.03",
-                          "--dx", "0.002"]) == 0
+                          "--dx", "0.002", "--extent", "0.0", "0.08", "0.0", "0.04"]) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["coarse_graining"]["phi_box_m"] == [0.03, 0.06, 0.01, 0.03]
     assert m["coarse_graining"]["dx_m"] == 0.002
+    f = read_fields(out / "fields.nc")
+    assert f.sizes["x"] == 40 and f.sizes["y"] == 20          # the extent on a 2 mm grid
     # phi 'auto' on that thin flow: the coarse-graining's own error, a status, no traceback,
     # the folder as it was and no work folder left
     before = {p.name: p.read_bytes() for p in out.iterdir()}
