@@ -105,8 +105,9 @@ def _snapshots(args):
 
 class LazySnapshots(Sequence):
     """Snapshot files read when used, the last one read kept: the reduction passes over them
-    once, so memory holds one snapshot, not the window's (the kinetic jet's 0.5 s window is 51
-    snapshots of up to ~1.2 million particles each, ~12 GB at once)."""
+    once, so memory holds one snapshot, not the window's (11 snapshots of thesis-hf75, 342,000
+    particles each with the fixed ones, took 1.96 GB at once; the kinetic jet's 0.5 s window
+    is 51 of ~580,000)."""
 
     def __init__(self, paths):
         self.paths = list(paths)
