@@ -24,6 +24,7 @@ from scipy.spatial import cKDTree
 
 from .config import JetConfig
 from .config import funnel_geometry as _funnel_geometry_uncached
+from .kernels import _cell_coord
 
 _GEOMETRY: dict = {}
 
@@ -252,14 +253,6 @@ def accept_non_overlapping(cand: np.ndarray, existing: np.ndarray, diameter: flo
 
 
 @numba.njit(cache=True)
-def _cell_of(p, lo, side, ncell):
-    ix = min(max(int((p[0] - lo[0]) / side[0]), 0), ncell[0] - 1)
-    iy = min(max(int((p[1] - lo[1]) / side[1]), 0), ncell[1] - 1)
-    iz = min(max(int((p[2] - lo[2]) / side[2]), 0), ncell[2] - 1)
-    return ix, iy, iz
-
-
-@numba.njit(cache=True)
 def _accept_grid(existing, cand, d, lo, hi, side, ncell):
     """The candidates' kept mask: in order, a candidate is kept (and enters the grid) if no
     centre in the grid is closer than d. The existing centres inside (lo, hi) enter first
@@ -273,7 +266,9 @@ def _accept_grid(existing, cand, d, lo, hi, side, ncell):
     for p in range(ne):
         e = existing[p]
         if (lo[0] < e[0] < hi[0]) and (lo[1] < e[1] < hi[1]) and (lo[2] < e[2] < hi[2]):
-            ix, iy, iz = _cell_of(e, lo, side, ncell)
+            ix = _cell_coord(e[0], lo[0], side[0], nx, False)
+            iy = _cell_coord(e[1], lo[1], side[1], ny, False)
+            iz = _cell_coord(e[2], lo[2], side[2], nz, False)
             cell = (ix * ny + iy) * nz + iz
             nxt[p] = head[cell]
             head[cell] = p
@@ -281,7 +276,9 @@ def _accept_grid(existing, cand, d, lo, hi, side, ncell):
     d2 = d * d
     for k in range(cand.shape[0]):
         c = cand[k]
-        cx, cy, cz = _cell_of(c, lo, side, ncell)
+        cx = _cell_coord(c[0], lo[0], side[0], nx, False)
+        cy = _cell_coord(c[1], lo[1], side[1], ny, False)
+        cz = _cell_coord(c[2], lo[2], side[2], nz, False)
         ok = True
         for ix in range(max(cx - 1, 0), min(cx + 2, nx)):
             for iy in range(max(cy - 1, 0), min(cy + 2, ny)):

@@ -968,9 +968,9 @@ def insert_pairs(lo, hi, pos, vel, disp, share, rad, skin, share_time, reach, bo
     cstart = np.zeros(nxyz + 1, dtype=np.int64)
     ccell = np.empty(nc, dtype=np.int64)
     for q in range(nc):
-        ix = min(max(int((u[q, 0] + half[0]) / side[0]), 0), ncell[0] - 1)
-        iy = min(max(int((u[q, 1] + half[1]) / side[1]), 0), ncell[1] - 1)
-        iz = min(max(int((u[q, 2] + half[2]) / side[2]), 0), ncell[2] - 1)
+        ix = _cell_coord(u[q, 0], -half[0], side[0], ncell[0], False)
+        iy = _cell_coord(u[q, 1], -half[1], side[1], ncell[1], False)
+        iz = _cell_coord(u[q, 2], -half[2], side[2], ncell[2], False)
         ccell[q] = (ix * ncell[1] + iy) * ncell[2] + iz
         cstart[ccell[q] + 1] += 1
     for k in range(nxyz):
@@ -985,12 +985,9 @@ def insert_pairs(lo, hi, pos, vel, disp, share, rad, skin, share_time, reach, bo
         nbr_start[a] = m
         xa, ya, za = pos[a, 0], pos[a, 1], pos[a, 2]
         ra = rad[a] + share[a] if shared else rad[a] + skin
-        cx = min(max(int((_min_image(xa - mid[0], lx, px) + half[0]) / side[0]), 0),
-                 ncell[0] - 1)
-        cy = min(max(int((_min_image(ya - mid[1], ly, py) + half[1]) / side[1]), 0),
-                 ncell[1] - 1)
-        cz = min(max(int((_min_image(za - mid[2], lz, pz) + half[2]) / side[2]), 0),
-                 ncell[2] - 1)
+        cx = _cell_coord(_min_image(xa - mid[0], lx, px), -half[0], side[0], ncell[0], False)
+        cy = _cell_coord(_min_image(ya - mid[1], ly, py), -half[1], side[1], ncell[1], False)
+        cz = _cell_coord(_min_image(za - mid[2], lz, pz), -half[2], side[2], ncell[2], False)
         for ix in range(max(cx - 1, 0), min(cx + 2, ncell[0])):
             for iy in range(max(cy - 1, 0), min(cy + 2, ncell[1])):
                 for iz in range(max(cz - 1, 0), min(cz + 2, ncell[2])):

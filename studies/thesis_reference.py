@@ -80,9 +80,9 @@ def run_config(preset: str, overrides: list[str]):
     return load_config(preset=preset, overrides=WRITERS + list(overrides))
 
 
-def check_phi_box(box, cfg, option: str = "phi-box") -> None:
-    """Refuse, before the run, a phi box (or, with option="extent", a grid extent) that is not
-    a box inside the run's plate (the reduction would fail only after hours of running)."""
+def check_plate_box(box, cfg, option: str) -> None:
+    """Refuse, before the run, a box given to `option` (--phi-box, --extent) that is not a box
+    inside the run's plate (the reduction would fail only after hours of running)."""
     (px0, px1), (py0, py1) = cfg.domain.x, cfg.domain.y
     x0, x1, y0, y1 = box
     if not (all(map(math.isfinite, box)) and px0 <= x0 < x1 <= px1 and py0 <= y0 < y1 <= py1):
@@ -321,7 +321,7 @@ def main(argv=None) -> int:
     try:
         for option, box in (("phi-box", args.phi_box), ("extent", args.extent)):
             if box is not None:
-                check_phi_box(box, run_config(args.preset, args.set), option)
+                check_plate_box(box, run_config(args.preset, args.set), option)
         if not (args.reduce_only or args.interim):
             run_to_end(args.run_dir, args.preset, args.set, restart=args.restart)
         command = " ".join([ap.prog] + list(sys.argv[1:] if argv is None else argv))

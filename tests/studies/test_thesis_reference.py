@@ -79,7 +79,7 @@ def test_phi_box_is_the_thesis_box_of_the_case():
                                       "0.0", "0.1"]))
     assert a.phi_box == (0.1, 0.2, 0.0, 0.1)
     # the hf75 box lies on that preset's plate
-    R.check_phi_box(R.PHI_BOXES["thesis-hf75"], R.run_config("thesis-hf75", []))
+    R.check_plate_box(R.PHI_BOXES["thesis-hf75"], R.run_config("thesis-hf75", []), "phi-box")
 
 
 def test_the_kinetic_case_is_reduced_with_the_thesis_phi_on_a_coarser_grid(tmp_path, capsys):
