@@ -2,7 +2,7 @@
 ``reference/thesis-steady/``).
 
     granjet thesis-reference [--preset thesis-steady] [--run-dir runs/PRESET]
-                             [--out results/PRESET] [--average 0.5] [--dx M] [--restart]
+                             [--out results/PRESET] [--average S] [--dx M] [--restart]
                              [--reduce-only | --interim]
     granjet thesis-reference --out reference/thesis-steady    # regenerate the committed folder
     granjet thesis-reference --preset thesis-29deg --out reference/thesis-29deg
@@ -16,7 +16,8 @@ committed folder: writing over it takes naming it.
    checkpoint that cannot be resumed stops with an error naming it unless --restart. Writers:
    snapshots every 0.01 s (what the coarse-graining reads), diagnostics, energies; the big
    MercuryDPM text files and ParaView files are off.
-2. Coarse-grains the last --average seconds as the thesis did (``granjet compare``: w = 2.5 mm
+2. Coarse-grains the last --average seconds (0.5 s; 0.1 s for ``thesis-kinetic``, which is
+   not steady: :data:`AVERAGE`) as the thesis did (``granjet compare``: w = 2.5 mm
    on a 1 mm grid, 2 mm for ``thesis-kinetic``'s larger plate (:data:`DX`), phi from (5.5) in
    the thesis's box for the case (:data:`PHI_BOXES`: x 0.10-0.15, y 0.05-0.10 m; for
    ``thesis-hf75`` x > 0.14 m, whose region reaches past x = 0.10 m) or, for
@@ -71,6 +72,11 @@ it); at 2 mm 2.7 MB at t = 0.68 s, and 2 mm is still finer than the kernel's w =
 thesis kept 1 mm on a smaller domain (§5.9.5), which --extent gives where the region's size
 is known: the jump strength (``jump_gradient``) grows as the cells shrink, so it compares
 with the thesis's 350 mm/m only at 1 mm."""
+AVERAGE = {"thesis-kinetic": 0.1}
+"""--average [s] of the presets whose flow the thesis found not steady: the kinetic jet's
+fields are the thesis's at one time, t = 2.97 s (§5.9.2: "time averaging of results is thus
+not allowed"), so its reduction averages the last 0.1 s (10 snapshots), whose 4 windows'
+spread holds that span's drift, instead of the steady cases' 0.5 s."""
 
 
 def run_config(preset: str, overrides: list[str]):
@@ -265,8 +271,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", type=Path, default=None,
                     help="the reduced folder, replaced as a whole (default results/PRESET; the "
                          "committed ones are reference/PRESET)")
-    ap.add_argument("--average", type=float, default=0.5,
-                    help="average over the run's last AVERAGE seconds (default %(default)s)")
+    ap.add_argument("--average", type=float, default=None,
+                    help="average over the run's last AVERAGE seconds (default 0.5; for "
+                         "thesis-kinetic, which is not steady, 0.1)")
     ap.add_argument("--windows", type=int, default=4,
                     help="independent time windows for the metrics' error bars "
                          "(default %(default)s)")
@@ -307,6 +314,7 @@ def with_defaults(args):
     args.phi_box = tuple(args.phi_box) if args.phi_box else PHI_BOXES.get(args.preset)
     args.phi = args.phi or PHI_VALUES.get(args.preset, "auto")
     args.dx = DX.get(args.preset, 0.001) if args.dx is None else args.dx
+    args.average = AVERAGE.get(args.preset, 0.5) if args.average is None else args.average
     args.extent = tuple(args.extent) if args.extent else None
     return args
 

@@ -85,12 +85,13 @@ def test_phi_box_is_the_thesis_box_of_the_case():
 def test_the_kinetic_case_is_reduced_with_the_thesis_phi_on_a_coarser_grid(tmp_path, capsys):
     p = R.build_parser()
     a = R.with_defaults(p.parse_args(["--preset", "thesis-kinetic"]))
-    assert (a.phi, a.dx, a.phi_box, a.extent) == ("0.516", 0.002, None, None)
+    assert (a.phi, a.dx, a.phi_box, a.extent, a.average) == ("0.516", 0.002, None, None, 0.1)
     a = R.with_defaults(p.parse_args(["--preset", "thesis-kinetic", "--phi", "auto", "--dx",
-                                      "0.002", "--extent", "-0.3", "0.2", "0.0", "0.25"]))
-    assert (a.phi, a.dx, a.extent) == ("auto", 0.002, (-0.3, 0.2, 0.0, 0.25))
+                                      "0.002", "--extent", "-0.3", "0.2", "0.0", "0.25",
+                                      "--average", "0.5"]))
+    assert (a.phi, a.dx, a.extent, a.average) == ("auto", 0.002, (-0.3, 0.2, 0.0, 0.25), 0.5)
     a = R.with_defaults(p.parse_args([]))
-    assert (a.phi, a.dx, a.extent) == ("auto", 0.001, None)
+    assert (a.phi, a.dx, a.extent, a.average) == ("auto", 0.001, None, 0.5)
     with pytest.raises(SystemExit):
         R.main(["--preset", "smoke", "--run-dir", str(tmp_path / "r"), "--dx", "0"])
     assert "--dx = 0.0 is not allowed" in capsys.readouterr().err
