@@ -39,12 +39,19 @@ THESIS_STUDY = {
     (29.0, 0.05): {"regime": "blunted", "phi": 0.461, "length_m": 0.05, "h_min_m": 0.68e-3,
                    "max_width_m": 0.045},
     (26.7, 0.075): {"regime": "blunted", "phi": 0.50, "length_m": 0.06, "lowest_x_m": 0.091},
+    (25.4, 0.43): {"regime": "teardrop", "phi": 0.516, "stagnation_x_m": -0.095,
+                   "length_m": 0.12, "h_min_m": 0.17e-3, "lowest_x_m": 0.026,
+                   "jump_gradient": 0.350},
 }
-"""The thesis's DPM parameter study by (zeta [deg], H_f [m]) (Fransen 2012, §5.7-5.8): every
+"""The thesis's DPM parameter study by (zeta [deg], H_f [m]) (Fransen 2012, §5.7-5.9): every
 steady case blunted; lengths, minimum depths, widths (0.027 m at 23 deg up to 0.045 m at 29),
-typical volume fractions, and at H_f = 75 mm the lowest point at x = 0.091 m."""
+typical volume fractions, and at H_f = 75 mm the lowest point at x = 0.091 m; the highly
+kinetic case (§5.9, 25.4 deg, H_f = 0.43 m, D = 17 mm, not steady, fields at t = 2.97 s) a
+teardrop from its stagnation point at x = -0.095 m to its lowest point, 0.17 mm deep, at
+x = 0.026 m, with phi 0.516 given (not measured) and a jump strength of 350 mm/m."""
 
-STUDY_ROWS = (("length_m", "length [mm]", 1e3, "{:.1f}"),
+STUDY_ROWS = (("stagnation_x_m", "stagnation point x [mm]", 1e3, "{:.1f}"),
+              ("length_m", "length [mm]", 1e3, "{:.1f}"),
               ("max_width_m", "max width [mm]", 1e3, "{:.1f}"),
               ("h_min_m", "min depth [mm]", 1e3, "{:.2f}"),
               ("lowest_x_m", "lowest point x [mm]", 1e3, "{:.1f}"),
@@ -68,7 +75,8 @@ ROWS = (("inflow_particles_per_s", "inflow [particles/s]", 1.0, "{:.0f}"),
 def thesis_references(root=REFERENCE_ROOT) -> list[dict]:
     """The thesis-scale DPM reductions (``thesis-*`` folders of ``root`` holding fields.nc and
     config.toml), by (zeta, H_f): name, dir, inclination_deg, fall_height_m,
-    particle_diameter_m, read from each folder's config.toml (light: no model import)."""
+    nozzle_diameter_m, particle_diameter_m, read from each folder's config.toml (light: no
+    model import)."""
     import tomllib
 
     out = []
@@ -79,6 +87,7 @@ def thesis_references(root=REFERENCE_ROOT) -> list[dict]:
         out.append({"name": p.name, "dir": p,
                     "inclination_deg": float(cfg["domain"]["inclination_deg"]),
                     "fall_height_m": float(cfg["funnel"]["fall_height"]),
+                    "nozzle_diameter_m": float(cfg["funnel"]["outlet_diameter"]),
                     "particle_diameter_m": float(cfg["species"]["diameter"])})
     return sorted(out, key=lambda r: (r["fall_height_m"], r["inclination_deg"], r["name"]))
 
@@ -256,7 +265,7 @@ def section(recs, reference_dir=REFERENCE_DIR, study=None) -> str:
                 + study_table(recs, study)
                 + "<p class=note>Each committed <code>reference/thesis-*</code> DPM run, measured "
                 "with compare.metrics, beside the shallow flow matched to its own jet "
-                "(<code>swe_thesis</code>) and the thesis's numbers (Fransen 2012, §5.7-5.8). "
+                "(<code>swe_thesis</code>) and the thesis's numbers (Fransen 2012, §5.7-5.9). "
                 "DPM: mean (95 % interval over independent windows). *: the two models differ "
                 "beyond both uncertainties. The DPM cases of the sweep itself run at the "
                 "<code>quick</code> scale (d doubled), a different scale.</p>")

@@ -110,7 +110,8 @@ def make_study(preset: str = "default", *, zetas=None, hfs=None, dpm_points=None
         # the headline and the thesis-scale column: shallow flow with each committed
         # thesis-scale DPM reference's own jet (thesis-steady first)
         for ref in sorted(thesis_references(), key=lambda r: r["dir"] != REFERENCE_DIR):
-            out.append(C.SweCase(ref["inclination_deg"], ref["fall_height_m"], cell_size_m=1e-3,
+            out.append(C.SweCase(ref["inclination_deg"], ref["fall_height_m"],
+                                 nozzle_diameter_m=ref["nozzle_diameter_m"], cell_size_m=1e-3,
                                  t_end=te, series="swe_thesis", convergence=True,
                                  matched_to=str(ref["dir"]), friction=friction))
     for D in Ds:

@@ -1,6 +1,7 @@
 """The report's headline on a small synthetic reference folder (the thesis-steady layout:
 fields.nc in the Fields schema with a time axis of windows, metrics.json)."""
 import json
+from pathlib import Path
 
 import numpy as np
 
@@ -77,12 +78,13 @@ def test_headline_takes_the_error_bars_from_metrics_json_without_window_fields(t
     assert "&plusmn; 2.0" in headline.table(rec, None)
 
 
-def _config(ref, zeta, fall):
+def _config(ref, zeta, fall, outlet=0.015):
     (ref / "config.toml").write_text(f"[species]\ndiameter = 0.0006\n[domain]\ninclination_deg = "
-                                     f"{zeta}\n[funnel]\nfall_height = {fall}\n")
+                                     f"{zeta}\n[funnel]\nfall_height = {fall}\n"
+                                     f"outlet_diameter = {outlet}\n")
 
 
-def test_every_thesis_scale_reference_meets_its_own_matched_shallow_flow(tmp_path):
+def test_every_thesis_scale_reference_meets_its_own_matched_shallow_flow(tmp_path, monkeypatch):
     steady, _ = _reference(tmp_path)
     _config(steady, 26.7, 0.05)
     other = tmp_path / "thesis-29deg"
@@ -90,10 +92,16 @@ def test_every_thesis_scale_reference_meets_its_own_matched_shallow_flow(tmp_pat
     for name in ("fields.nc", "metrics.json"):
         (other / name).write_bytes((steady / name).read_bytes())
     _config(other, 29.0, 0.05)
+    kin = tmp_path / "thesis-kinetic"
+    kin.mkdir()
+    for name in ("fields.nc", "metrics.json"):
+        (kin / name).write_bytes((steady / name).read_bytes())
+    _config(kin, 25.4, 0.43, outlet=0.017)
     (tmp_path / "thesis-none").mkdir()          # no fields.nc: not a reference
     refs = headline.thesis_references(tmp_path)
-    assert [r["name"] for r in refs] == ["thesis-steady", "thesis-29deg"]
+    assert [r["name"] for r in refs] == ["thesis-steady", "thesis-29deg", "thesis-kinetic"]
     assert (refs[1]["inclination_deg"], refs[1]["fall_height_m"]) == (29.0, 0.05)
+    assert [r["nozzle_diameter_m"] for r in refs] == [0.015, 0.015, 0.017]
     base = headline.load_reference(steady)
     assert base["regime"] in ("blunted", "teardrop")
     # two matched records; each reference must find its own, not the first of the series
@@ -109,12 +117,23 @@ def test_every_thesis_scale_reference_meets_its_own_matched_shallow_flow(tmp_pat
     assert "thesis-29deg" in rows[1] and "123.0" in rows[1]
     # the thesis's own numbers for 29 deg: length 50 mm, width 45 mm, min depth 0.68 mm
     assert "/ 50.0" in rows[1] and "/ 45.0" in rows[1] and "/ 0.68" in rows[1]
+    # the highly kinetic case's (§5.9): stagnation x = -95 mm, length 120 mm, 0.17 mm deep
+    assert "thesis-kinetic" in rows[2] and "teardrop" in rows[2]
+    assert "/ -95.0" in rows[2] and "/ 120.0" in rows[2] and "/ 0.17" in rows[2]
     text = headline.section(recs, steady)
     assert "parameter study at the thesis's scale" in text and "thesis-29deg" in text
     pts = headline.study_records(headline.load_study(refs))
     assert {r["series"] for r in pts} == {"dpm_thesis"}
     assert [(r["inclination_deg"], r["regime"]) for r in pts] == [(26.7, base["regime"]),
-                                                                 (29.0, base["regime"])]
+                                                                 (29.0, base["regime"]),
+                                                                 (25.4, base["regime"])]
+    # the default sweep's shallow flow matched to each runs that folder's own nozzle
+    from studies import phase_diagram as pd
+    monkeypatch.setattr(pd, "thesis_references", lambda: refs)
+    matched = {Path(c.matched_to).name: c.nozzle_diameter_m
+               for c in pd.make_study("default").cases
+               if getattr(c, "series", None) == "swe_thesis"}
+    assert matched == {"thesis-steady": 0.015, "thesis-29deg": 0.015, "thesis-kinetic": 0.017}
 
 
 def test_the_phase_diagram_names_each_dpm_panels_scale():
