@@ -28,7 +28,11 @@ committed folder: writing over it takes naming it.
    (Fields schema, model dpm), ``metrics.json`` (the shock metrics and their spread,
    ``inflow_particles_per_s``, ``phi``, ``stagnation_x_m``, ``h_mean_outside_box_m``,
    ``steady_error``), ``run.json`` (command, commit, simulated and wall seconds, threads, peak
-   particle counts), ``diagnostics.csv``, ``inputs.json``, ``config.toml`` and ``top_view.png``.
+   particle counts), ``diagnostics.csv``, ``inputs.json``, ``config.toml`` and ``top_view.png``;
+   with --evolution (by default for ``thesis-kinetic``: :data:`EVOLUTION`) also
+   ``evolution.json`` (the metrics and their spread of the --average window ending at each
+   given time and at the run's end) and ``evolution.png`` (h and Fr with the Fr = 1 line at
+   each of those times).
 
 --reduce-only skips step 1 (the run must be complete). --interim reduces a run still in
 progress (or stopped) up to its last checkpoint, without touching it: the folder's run.json then
@@ -77,6 +81,10 @@ AVERAGE = {"thesis-kinetic": 0.1}
 fields are the thesis's at one time, t = 2.97 s (§5.9.2: "time averaging of results is thus
 not allowed"), so its reduction averages the last 0.1 s (10 snapshots), whose 4 windows'
 spread holds that span's drift, instead of the steady cases' 0.5 s."""
+EVOLUTION = {"thesis-kinetic": (0.5, 1.0, 1.5, 2.0, 2.5)}
+"""--evolution [s] of the presets whose flow the thesis found not steady: the times at which
+the reduction also measures the region, each from the --average window ending there, beside
+the run's end (the thesis's fig. 5.18 shows the kinetic jet's plate every 0.5 s)."""
 
 
 def run_config(preset: str, overrides: list[str]):
@@ -163,12 +171,13 @@ def checkpoint_summary(run_dir: Path) -> dict:
 def reduce_run(run_dir: Path, out: Path, average: float, windows: int = 4,
                phi: str = "auto", command: str = "", interim: bool = False,
                phi_box: tuple | None = None, dx: float = 0.001,
-               extent: tuple | None = None) -> dict:
+               extent: tuple | None = None, evolution: tuple = ()) -> dict:
     """Coarse-grain and measure the run's last `average` seconds into the folder `out`
     (with `interim`, the seconds before the last checkpoint of a run not yet finished); phi
     'auto' is (5.5) averaged over `phi_box` = (x0, x1, y0, y1) [m] (None: granjet compare's
     default, the thesis's main box); dx [m] the grid's spacing, extent (x0, x1, y0, y1) [m] its
-    domain (None: the run's box)."""
+    domain (None: the run's box); `evolution` [s]: also the `average` windows ending at these
+    times (each in (average, end); an interim reduction skips those past its end)."""
     from compare.cli import main as compare_main
     from dpm.runner import CONFIG, DIAGNOSTICS, INPUTS, SUMMARY, read_diagnostics, read_run_log
     from granjet.fields import read_fields
@@ -187,20 +196,34 @@ def reduce_run(run_dir: Path, out: Path, average: float, windows: int = 4,
     if not 0.0 < average < t_end:
         raise ConfigError(f"average = {average!r} s is outside the allowed range (0, {t_end:g}) s"
                           " (the run's length)")
+    for t in evolution:
+        if not average < t < (math.inf if interim else t_end):
+            raise ConfigError(f"evolution = {t!r} s is outside the allowed range ({average:g}, "
+                              f"{t_end:g}) s (after the first --average window, before the "
+                              "run's end)")
+    evolution = tuple(float(t) for t in evolution if t < t_end)
     work = out.with_name(out.name + ".tmp")
     shutil.rmtree(work, ignore_errors=True)
     work.mkdir(parents=True)
-    rc = compare_main([str(run_dir), "--out", str(work / "cg"), "--phi", phi,
-                       *(["--phi-box", *(repr(float(v)) for v in phi_box)] if phi_box else []),
-                       "--t-start", repr(t_end - average), "--t-end", repr(t_end),
-                       "--dx", repr(float(dx)),
-                       *(["--extent", *(repr(float(v)) for v in extent)] if extent else []),
-                       "--windows", str(windows), "--single"])
-    if rc != 0:                     # compare has printed what was wrong; nothing is replaced
-        shutil.rmtree(work, ignore_errors=True)
-        raise GranjetError(f"the reduction of {run_dir} stopped: its coarse-graining (granjet "
-                           f"compare) exited with status {rc}; {out} is unchanged")
-    cg = json.loads((work / "cg" / "metrics.json").read_text())
+
+    def coarse_grain(dst: Path, t1: float) -> dict:
+        """granjet compare of the `average` seconds up to t1 into dst: its metrics.json."""
+        rc = compare_main([str(run_dir), "--out", str(dst), "--phi", phi,
+                           *(["--phi-box", *(repr(float(v)) for v in phi_box)] if phi_box
+                             else []),
+                           "--t-start", repr(t1 - average), "--t-end", repr(t1),
+                           "--dx", repr(float(dx)),
+                           *(["--extent", *(repr(float(v)) for v in extent)] if extent else []),
+                           "--windows", str(windows), "--single"])
+        if rc != 0:                 # compare has printed what was wrong; nothing is replaced
+            shutil.rmtree(work, ignore_errors=True)
+            raise GranjetError(f"the reduction of {run_dir} stopped: its coarse-graining "
+                               f"(granjet compare) exited with status {rc}; {out} is unchanged")
+        return json.loads((dst / "metrics.json").read_text())
+
+    cg = coarse_grain(work / "cg", t_end)
+    evo = [(t, coarse_grain(work / f"evo-{k}", t),
+            read_fields(work / f"evo-{k}" / "dpm_fields.nc")) for k, t in enumerate(evolution)]
     fields = read_fields(work / "cg" / "dpm_fields.nc")
     shutil.move(work / "cg" / "dpm_fields.nc", work / "fields.nc")
     shutil.move(work / "cg" / "top_views.png", work / "top_view.png")
@@ -244,7 +267,11 @@ def reduce_run(run_dir: Path, out: Path, average: float, windows: int = 4,
     with atomic_open(work / DIAGNOSTICS) as f:
         f.write(lines[0])
         f.writelines(keep)
-    shutil.rmtree(work / "cg")
+    if evo:
+        evo.append((t_end, cg, fields))
+        _write_evolution(work, evo, average)
+    for d in [work / "cg"] + [work / f"evo-{k}" for k in range(len(evolution))]:
+        shutil.rmtree(d)
     size = sum(p.stat().st_size for p in work.iterdir())
     if size > MAX_BYTES:
         raise RuntimeError(f"reference folder would hold {size / 2**20:.1f} MB (limit 5 MB): "
@@ -253,6 +280,25 @@ def reduce_run(run_dir: Path, out: Path, average: float, windows: int = 4,
         shutil.rmtree(out)
     work.rename(out)
     return metrics
+
+
+def _write_evolution(work: Path, evo, average: float) -> None:
+    """evolution.json and evolution.png of [(t_end [s], compare's metrics.json, Fields)]."""
+    from types import SimpleNamespace
+
+    from compare.plots import top_views
+
+    rec = {"average_s": average,
+           "times": [{"t_end_s": t, "averaged_s": [t - average, t], "metrics": c["dpm"],
+                      "spread": c.get("dpm_spread")} for t, c, _ in evo]}
+    with atomic_open(work / "evolution.json") as f:
+        json.dump(rec, f, indent=1, default=float)
+    # the markers of compare's top views, None (not found) as nan
+    marks = [SimpleNamespace(**{k: (math.nan if v is None else v) for k, v in c["dpm"].items()})
+             for _, c, _ in evo]
+    top_views([f for _, _, f in evo], work / "evolution.png", metrics=marks, dpi=60,
+              labels=[f"t = {t - average:.2f}-{t:.2f} s, {c['dpm']['shape']}"
+                      for t, c, _ in evo])
 
 
 EXAMPLES = """examples:
@@ -291,6 +337,10 @@ def build_parser() -> argparse.ArgumentParser:
                     default=None,
                     help="box for phi 'auto' [m] (default the thesis's box for the case: "
                          "x 0.10-0.15, y 0.05-0.10; for thesis-hf75 x 0.14-0.25, y 0.05-0.10)")
+    ap.add_argument("--evolution", type=float, nargs="*", metavar="T", default=None,
+                    help="also measure the --average window ending at each time T [s] into "
+                         "evolution.json and evolution.png (default none; for thesis-kinetic, "
+                         "which is not steady, 0.5 1.0 1.5 2.0 2.5; --evolution alone: none)")
     ap.add_argument("--preset", default="thesis-steady",
                     help="the DPM preset of the run (default %(default)s)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -316,6 +366,8 @@ def with_defaults(args):
     args.dx = DX.get(args.preset, 0.001) if args.dx is None else args.dx
     args.average = AVERAGE.get(args.preset, 0.5) if args.average is None else args.average
     args.extent = tuple(args.extent) if args.extent else None
+    args.evolution = (EVOLUTION.get(args.preset, ()) if args.evolution is None
+                      else tuple(args.evolution))
     return args
 
 
@@ -327,15 +379,21 @@ def main(argv=None) -> int:
     if not (math.isfinite(args.dx) and 0 < args.dx <= 0.01):
         ap.error(f"--dx = {args.dx} is not allowed: must be in (0, 0.01] m")
     try:
+        cfg = run_config(args.preset, args.set)
         for option, box in (("phi-box", args.phi_box), ("extent", args.extent)):
             if box is not None:
-                check_plate_box(box, run_config(args.preset, args.set), option)
+                check_plate_box(box, cfg, option)
+        for t in args.evolution:
+            if not (math.isfinite(t) and args.average < t < cfg.run.duration):
+                raise ConfigError(f"evolution = {t!r} s is not allowed: each time must be in "
+                                  f"({args.average:g}, {cfg.run.duration:g}) s (after the first "
+                                  "--average window, before the run's end)")
         if not (args.reduce_only or args.interim):
             run_to_end(args.run_dir, args.preset, args.set, restart=args.restart)
         command = " ".join([ap.prog] + list(sys.argv[1:] if argv is None else argv))
         m = reduce_run(args.run_dir, args.out, args.average, args.windows, args.phi, command,
                        interim=args.interim, phi_box=args.phi_box, dx=args.dx,
-                       extent=args.extent)
+                       extent=args.extent, evolution=args.evolution)
     except CheckpointError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

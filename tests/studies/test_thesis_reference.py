@@ -138,3 +138,43 @@ def test_the_reduction_is_given_the_phi_box(tmp_path, capsys):
     assert "unchanged" in err
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     assert not out.with_name(out.name + ".tmp").exists()
+
+
+def test_the_evolution_of_an_unsteady_run(tmp_path, capsys):
+    """--evolution measures the --average window ending at each time beside the run's end: the
+    end's entry is the folder's own metrics, each entry its own window's."""
+    run, out = tmp_path / "run", tmp_path / "ref"
+    base = ["--preset", "smoke", "--run-dir", str(run), "--out", str(out), "--average", "0.05",
+            "--windows", "2", "--phi", "0.55"]
+    # outside (average, duration): refused before the run starts
+    for t in ("0.05", "0.16", "nan"):
+        assert R.main(base + ["--evolution", "0.1", t]) == 2
+        assert "evolution" in capsys.readouterr().err and not run.exists()
+    assert R.main(base + ["--evolution", "0.08", "0.12"]) == 0
+    assert {p.name for p in out.iterdir()} == FILES | {"evolution.json", "evolution.png"}
+    assert sum(p.stat().st_size for p in out.iterdir()) < R.MAX_BYTES
+    evo = json.loads((out / "evolution.json").read_text())
+    m = json.loads((out / "metrics.json").read_text())
+    times = evo["times"]
+    # (the run ends on its last step, 1.4e-6 s past 0.16 s)
+    assert [e["t_end_s"] for e in times] == pytest.approx([0.08, 0.12, 0.16], abs=1e-5)
+    assert [e["averaged_s"][0] for e in times] == pytest.approx([0.03, 0.07, 0.11], abs=1e-5)
+    assert times[-1]["metrics"]["h_mean_inside_m"] == m["h_mean_inside_m"]
+    assert times[-1]["metrics"]["length_m"] == m["length_m"]
+    assert times[-1]["spread"] == m["spread"]
+    # the flow is still spreading at t = 0.08 s: the windows differ
+    assert times[0]["metrics"]["area_m2"] != times[-1]["metrics"]["area_m2"]
+    # the defaults: the kinetic case's every 0.5 s, none for the steady cases; an interim
+    # reduction skips the times past its end
+    p = R.build_parser()
+    assert R.with_defaults(p.parse_args(["--preset", "thesis-kinetic"])).evolution == (
+        0.5, 1.0, 1.5, 2.0, 2.5)
+    assert R.with_defaults(p.parse_args([])).evolution == ()
+    assert R.with_defaults(p.parse_args(["--preset", "thesis-kinetic", "--evolution"])
+                           ).evolution == ()
+    (run / "summary.json").unlink()
+    # (the run as if it were to go on to 0.3 s: 0.2 s lies past its checkpoint at 0.16 s)
+    assert R.main(base + ["--interim", "--set", "run.duration=0.3", "--evolution", "0.08",
+                          "0.2"]) == 0
+    assert [e["t_end_s"] for e in json.loads((out / "evolution.json").read_text())["times"]
+            ] == pytest.approx([0.08, 0.16], abs=1e-5)
