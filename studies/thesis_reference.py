@@ -11,9 +11,10 @@
 committed folder: writing over it takes naming it.
 
 1. Runs the preset (``thesis-steady`` by default; ``thesis-23deg``, ``thesis-29deg`` and
-   ``thesis-hf75`` are the thesis's parameter study, §5.8) to its end in RUN_DIR, or resumes it
-   there from its last checkpoint (the run is long: docs/thesis-reference.md says what it cost); a
-   checkpoint that cannot be resumed stops with an error naming it unless --restart. Writers:
+   ``thesis-hf75`` are the thesis's parameter study, §5.8, ``thesis-kinetic`` its highly
+   kinetic case, §5.9) to its end in RUN_DIR, or resumes it there from its last checkpoint
+   (the run is long: docs/thesis-reference.md says what it cost); a checkpoint that cannot be
+   resumed stops with an error naming it unless --restart. Writers:
    snapshots every 0.01 s (what the coarse-graining reads), diagnostics, energies; the big
    MercuryDPM text files and ParaView files are off.
 2. Coarse-grains the last --average seconds (0.5 s; 0.1 s for ``thesis-kinetic``, which is
