@@ -23,6 +23,8 @@ from studies.thesis_reference import MAX_BYTES
 ROOT = Path(__file__).resolve().parents[2]
 THESIS_FILES = {"fields.nc", "metrics.json", "run.json", "diagnostics.csv", "inputs.json",
                 "config.toml", "top_view.png"}
+EVOLUTION_FILES = {"evolution.json", "evolution.png"}
+"""what thesis-reference --evolution adds (the unsteady kinetic case)"""
 
 
 def _same(a, b) -> bool:
@@ -60,7 +62,8 @@ def thesis(request):
 
 
 def test_thesis_reference_holds_the_issue_files_and_keys(thesis):
-    assert {p.name for p in thesis["dir"].iterdir()} == THESIS_FILES
+    names = {p.name for p in thesis["dir"].iterdir()}
+    assert names in (THESIS_FILES, THESIS_FILES | EVOLUTION_FILES), names
     assert thesis["fields"].attrs["model"] == "dpm"
     for key in ("inflow_particles_per_s", "phi", "stagnation_x_m", "h_mean_outside_box_m",
                 "steady_error", "length_m", "max_width_m", "h_min_m", "h_mean_inside_m",
@@ -108,3 +111,19 @@ def test_thesis_reference_metrics_are_todays_metrics_of_its_field(thesis):
     stale = {k: (v, m["spread"].get(k)) for k, v in got.items()
              if not _same(v, m["spread"].get(k))}
     assert not stale, f"metrics.json's spread is not its windows' spread: {stale}"
+
+
+def test_an_evolution_ends_on_the_folders_own_window(thesis):
+    path = thesis["dir"] / "evolution.json"
+    if not path.is_file():
+        pytest.skip(f"{thesis['dir'].name}: steady, no evolution.json")
+    evo, m = json.loads(path.read_text()), thesis["metrics"]
+    ends = [e["t_end_s"] for e in evo["times"]]
+    assert ends == sorted(ends) and len(set(ends)) == len(ends) >= 2
+    for e in evo["times"]:
+        assert e["averaged_s"] == pytest.approx([e["t_end_s"] - evo["average_s"], e["t_end_s"]])
+    last = evo["times"][-1]
+    assert last["averaged_s"] == pytest.approx(m["averaged_s"], abs=1e-9)
+    stale = {k: (v, m.get(k)) for k, v in last["metrics"].items() if not _same(v, m.get(k))}
+    assert not stale, f"evolution.json's last window is not the folder's: {stale}"
+    assert _same(last["spread"], m["spread"])
