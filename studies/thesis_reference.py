@@ -106,6 +106,16 @@ def check_plate_box(box, cfg, option: str) -> None:
                           f"[{py0:g}, {py1:g}] m")
 
 
+def check_evolution(times, average: float, end: float) -> None:
+    """Refuse an --evolution time outside (average, end) [s]: its window must start after t = 0
+    and end before the run's end (`end`: the configured duration, before the run)."""
+    for t in times:
+        if not average < t < end:
+            raise ConfigError(f"evolution = {t!r} s is not allowed: each time must be in "
+                              f"({average:g}, {end:g}) s (after the first --average window, "
+                              "before the run's end)")
+
+
 def run_to_end(run_dir: Path, preset: str, overrides: list[str], restart: bool = False) -> dict:
     """Start the run in run_dir, or resume it from its checkpoint; returns its summary.
 
@@ -197,18 +207,15 @@ def reduce_run(run_dir: Path, out: Path, average: float, windows: int = 4,
     if not 0.0 < average < t_end:
         raise ConfigError(f"average = {average!r} s is outside the allowed range (0, {t_end:g}) s"
                           " (the run's length)")
-    for t in evolution:
-        if not average < t < (math.inf if interim else t_end):
-            raise ConfigError(f"evolution = {t!r} s is outside the allowed range ({average:g}, "
-                              f"{t_end:g}) s (after the first --average window, before the "
-                              "run's end)")
+    check_evolution(evolution, average, math.inf if interim else t_end)
     evolution = tuple(float(t) for t in evolution if t < t_end)
     work = out.with_name(out.name + ".tmp")
     shutil.rmtree(work, ignore_errors=True)
     work.mkdir(parents=True)
 
-    def coarse_grain(dst: Path, t1: float) -> dict:
-        """granjet compare of the `average` seconds up to t1 into dst: its metrics.json."""
+    def coarse_grain(dst: Path, t1: float):
+        """granjet compare of the `average` seconds up to t1 into dst: its metrics.json and
+        Fields."""
         rc = compare_main([str(run_dir), "--out", str(dst), "--phi", phi,
                            *(["--phi-box", *(repr(float(v)) for v in phi_box)] if phi_box
                              else []),
@@ -220,12 +227,10 @@ def reduce_run(run_dir: Path, out: Path, average: float, windows: int = 4,
             shutil.rmtree(work, ignore_errors=True)
             raise GranjetError(f"the reduction of {run_dir} stopped: its coarse-graining "
                                f"(granjet compare) exited with status {rc}; {out} is unchanged")
-        return json.loads((dst / "metrics.json").read_text())
+        return json.loads((dst / "metrics.json").read_text()), read_fields(dst / "dpm_fields.nc")
 
-    cg = coarse_grain(work / "cg", t_end)
-    evo = [(t, coarse_grain(work / f"evo-{k}", t),
-            read_fields(work / f"evo-{k}" / "dpm_fields.nc")) for k, t in enumerate(evolution)]
-    fields = read_fields(work / "cg" / "dpm_fields.nc")
+    cg, fields = coarse_grain(work / "cg", t_end)
+    evo = [(t, *coarse_grain(work / f"evo-{k}", t)) for k, t in enumerate(evolution)]
     shutil.move(work / "cg" / "dpm_fields.nc", work / "fields.nc")
     shutil.move(work / "cg" / "top_views.png", work / "top_view.png")
     diag = read_diagnostics(run_dir)
@@ -271,7 +276,7 @@ def reduce_run(run_dir: Path, out: Path, average: float, windows: int = 4,
     if evo:
         evo.append((t_end, cg, fields))
         _write_evolution(work, evo, average)
-    for d in [work / "cg"] + [work / f"evo-{k}" for k in range(len(evolution))]:
+    for d in [work / "cg", *work.glob("evo-*")]:
         shutil.rmtree(d)
     size = sum(p.stat().st_size for p in work.iterdir())
     if size > MAX_BYTES:
@@ -384,11 +389,7 @@ def main(argv=None) -> int:
         for option, box in (("phi-box", args.phi_box), ("extent", args.extent)):
             if box is not None:
                 check_plate_box(box, cfg, option)
-        for t in args.evolution:
-            if not (math.isfinite(t) and args.average < t < cfg.run.duration):
-                raise ConfigError(f"evolution = {t!r} s is not allowed: each time must be in "
-                                  f"({args.average:g}, {cfg.run.duration:g}) s (after the first "
-                                  "--average window, before the run's end)")
+        check_evolution(args.evolution, args.average, cfg.run.duration)
         if not (args.reduce_only or args.interim):
             run_to_end(args.run_dir, args.preset, args.set, restart=args.restart)
         command = " ".join([ap.prog] + list(sys.argv[1:] if argv is None else argv))
